@@ -49,7 +49,8 @@ def package_share() -> Path:
     env = os.environ.get('BIPED_CONTROL_SHARE')
     if env:
         return Path(env)
-    raise ConfigError('cannot find config/biped.yaml: set BIPED_CONTROL_SHARE to the package share')
+    raise ConfigError('cannot find config/biped.yaml: '
+                      'set BIPED_CONTROL_SHARE to the package share')
 
 
 def default_config_path(name: str = 'biped.yaml') -> Path:

@@ -1,0 +1,54 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""Session-wide test setup: DDS isolation for rclpy tests, markers and the rclpy_context fixture.
+
+At import time (before any test imports rclpy) every test session gets its own ROS domain, so
+concurrent sessions on one machine (other checkouts, CI jobs) never see each other's topics:
+``ROS_DOMAIN_ID`` is ``BIPED_TEST_DOMAIN_ID`` when set, else derived from the pid in 1..101
+(never 0, the default domain of interactive ROS work); discovery is confined to localhost.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Iterator
+
+import pytest
+
+os.environ['ROS_DOMAIN_ID'] = os.environ.get('BIPED_TEST_DOMAIN_ID') or str(1 + os.getpid() % 101)
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Register the package's markers."""
+    config.addinivalue_line('markers', 'ros: needs rclpy and a DDS middleware')
+    config.addinivalue_line('markers', 'slow: takes more than a few seconds')
+    config.addinivalue_line('markers', 'linter: a code style check (flake8, pep257, copyright)')
+
+
+@pytest.fixture
+def rclpy_context() -> Iterator[object]:
+    """Yield a fresh initialised rclpy Context, shut down afterwards (as launch_ros tests do)."""
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
