@@ -173,6 +173,8 @@ def build_mjcf(p: BipedParams) -> str:
         </body>
       </body>""")
     fr = _f(*lo['frontal'])
+    touch = '\n'.join(f'    <touch name="{sd}_{nm}" site="{sd}_site_{nm}"/>'
+                      for sd in SIDES for nm in TRANSDUCERS)
     return f"""<mujoco model="biped_vukobratovic_stepanenko_1972">
   <compiler angle="degree" autolimits="true"/>
   <option timestep="{p.timestep:.9g}" gravity="0 0 {-p.gravity:.9g}" integrator="implicitfast"/>
@@ -187,7 +189,8 @@ def build_mjcf(p: BipedParams) -> str:
   </default>
   <worldbody>
     <geom name="ground" type="plane" size="0 0 1" contype="0" conaffinity="1"
-          friction="{p.friction:.9g} 0.005 0.0001" solref="{_f(*p.solref)}" solimp="{_f(*p.solimp)}"/>
+          friction="{p.friction:.9g} 0.005 0.0001" solref="{_f(*p.solref)}"
+          solimp="{_f(*p.solimp)}"/>
     <body name="pelvis" pos="0 0 {p.leg_length + p.ankle_height:.9g}">
       <freejoint name="root"/>
       {_inertial((0, 0, pel_cm_z), pel.mass, pel.inertia)}
@@ -196,7 +199,8 @@ def build_mjcf(p: BipedParams) -> str:
       <body name="trunk" pos="0 0 {lumbar_z:.9g}">
         <joint name="trunk_pitch" axis="0 1 0" range="{_f(*lo['trunk_pitch'])}"/>
         {_inertial(tc, tm, ti)}
-        <geom type="box" size="0.1 0.15 {supr_z / 2:.9g}" pos="0 0 {supr_z / 2:.9g}" class="visual"/>
+        <geom type="box" size="0.1 0.15 {supr_z / 2:.9g}" pos="0 0 {supr_z / 2:.9g}"
+              class="visual"/>
         <site name="imu" pos="0 0 {supr_z / 2:.9g}" size="0.01"/>
         <body name="head" pos="0 0 0">
           {_inertial(head_cm, hd.mass, hd.inertia)}
@@ -215,7 +219,7 @@ def build_mjcf(p: BipedParams) -> str:
     <motor name="frontal" joint="l_hip_roll"/>
   </actuator>
   <sensor>
-{chr(10).join(f'    <touch name="{sd}_{nm}" site="{sd}_site_{nm}"/>' for sd in SIDES for nm in TRANSDUCERS)}
+{touch}
     <gyro name="gyro" site="imu"/>
     <accelerometer name="accel" site="imu"/>
     <framequat name="trunk_quat" objtype="site" objname="imu"/>
@@ -276,7 +280,8 @@ class BipedModel:
 
     def coord_velocity(self, qvel: np.ndarray) -> np.ndarray:
         """Read the 8 internal coordinate rates from a full qvel vector."""
-        return np.array([qvel[self.dadr[n]] for n in COORDS[:-1]] + [qvel[self.dadr['l_hip_roll']]])
+        return np.array([qvel[self.dadr[n]] for n in COORDS[:-1]]
+                        + [qvel[self.dadr['l_hip_roll']]])
 
     def range_of(self, coord: str) -> tuple:
         """Return the (lo, hi) range in radians of an internal coordinate."""
