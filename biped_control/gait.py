@@ -46,7 +46,9 @@ What the paper does, and what we do (docs/gait.md has the long form):
   gait beta°.
 
 The program is periodic with period T for each leg; the right leg runs half a period after the
-left one.  It is stored as periodic cubic splines (continuous first and second derivatives).
+left one.  It is stored as a Fourier series of the joint angles (``harmonics`` terms; smooth,
+with exact derivatives of every order; ``fit_error`` is its largest deviation from the
+synthesized samples).
 """
 
 from __future__ import annotations
@@ -58,7 +60,6 @@ from typing import Mapping
 
 import mujoco
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from .model import BipedModel, PROGRAM_JOINTS
 from .params import ConfigError, default_config_path, get, load_yaml
@@ -94,6 +95,7 @@ class GaitSpec:
     toe_off: float                 #: rad, heel rise of the rear foot at toe off
     max_leg_extension: float
     swing_lead: float
+    refine: int                    #: iterations of the multibody ZMP refinement of the pelvis
     zmp: ZmpLawSpec
 
 
@@ -145,6 +147,7 @@ def parse_gait(data: Mapping, kind: str) -> GaitSpec:
         toe_off=math.radians(get(g, 'toe_off_deg', path, lo=0.0, hi=60.0)),
         max_leg_extension=get(g, 'max_leg_extension', path, lo=0.5, hi=0.999),
         swing_lead=get(g, 'swing_lead', path, lo=0.0, hi=0.4),
+        refine=get(g, 'refine', path, 'int', lo=0, hi=20),
         zmp=law)
 
 
@@ -213,6 +216,27 @@ class ZmpLaw:
         if b == 0.0:
             return (u >= at).astype(float)
         return smoothstep((u - (at - b / 2)) / b)
+
+    def _switch1(self, u: float, at: float) -> float:
+        b = self.z.blend
+        if b == 0.0:
+            return 1.0 if u >= at else 0.0
+        x = min(max((u - (at - b / 2)) / b, 0.0), 1.0)
+        return x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+
+    def point(self, t: float) -> tuple:
+        """Return the ZMP (x, y, z) at one time t of the half step (fast scalar path)."""
+        z = self.z
+        u = t / self.half
+        if u < self.ds:
+            x = min(max(u / self.ds, 0.0), 1.0)
+            sig = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x) if z.blend > 0 else x
+            return ((z.toe - self.step) + sig * (z.heel - z.toe + self.step),
+                    (-self.width - z.lateral) + sig * (self.width + 2 * z.lateral),
+                    -self.rise + sig * self.rise)
+        x = z.heel + (z.centre - z.heel) * self._switch1(u, z.t_ab) \
+            + (z.toe - z.centre) * self._switch1(u, z.t_bc)
+        return (x, z.lateral, 0.0)
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """Return the ZMP (n, 3) at times t in [0, T/2] of the half step."""
@@ -286,7 +310,7 @@ class KinematicProgram:
     """
 
     def __init__(self, bm: BipedModel, spec: GaitSpec, S: float = 1.0, T: float | None = None,
-                 samples: int = 600):
+                 samples: int = 2048, harmonics: int = 100):
         """Synthesize the program for step-length parameter ``S`` and period ``T`` (eq. 46)."""
         if not (math.isfinite(S) and S > 0):
             raise ValueError(f'S must be a positive number, got {S}')
@@ -312,10 +336,17 @@ class KinematicProgram:
         self.t_ds = spec.double_support * self.half
         self.zmp_law = ZmpLaw(spec, self.step, self.rise, self.width, self.half)
         self._n = samples
+        self._harmonics = harmonics
         self._plan = self._synthesize()
-        self._splines = CubicSpline(np.append(self._plan.t, self.T),
-                                    np.vstack([self._plan.q_left, self._plan.q_left[:1]]),
-                                    bc_type='periodic')
+        # the program: a Fourier series of the left leg's joints (C-infinity, periodic in T)
+        n = len(self._plan.t)
+        c = np.fft.rfft(self._plan.q_left, axis=0)[:harmonics + 1] / n
+        self._a0 = c[0].real
+        self._ab = np.concatenate([2 * c[1:].real, -2 * c[1:].imag], axis=0)   # (2K, 3)
+        self._k = np.arange(1, harmonics + 1) * (2 * np.pi / self.T)
+        self.harmonics = harmonics
+        q_fit = self._series(self._plan.t)[0]
+        self.fit_error = float(np.max(np.abs(q_fit - self._plan.q_left)))
 
     # --- the synthesis -------------------------------------------------------------------
     def _heel_rise(self, rho: np.ndarray, pivot_x: float, pivot_z: float) -> np.ndarray:
@@ -383,27 +414,21 @@ class KinematicProgram:
         return off[:, 0], off[:, 1]
 
     def _synthesize(self) -> _Plan:
-        n = self._n
-        if n % 2:
-            n += 1
+        n = self._n + self._n % 2
         half_n = n // 2
         t = np.arange(n) * self.T / n
         th = t[:half_n]
-        # pelvis height in the leg plane: highest in mid single support, lowest in double support
         t_mid = 0.5 * (self.t_ds + self.half)
-        bob = self.pelvis_bob * np.cos(2 * np.pi * (th - t_mid) / self.half)
         ankle_l, rho_l = self._ankle_left(t)
         g = self.bm.params.gravity
         z_com = self.bm.params.leg_length + self.ankle_h + 0.08
-        offset = np.zeros(half_n)
         h_max = self.spec.max_leg_extension * (self.l1 + self.l2)
         ankle_r = np.empty_like(ankle_l)      # the right ankle in the same (left-stance) frame
         ankle_r[:half_n] = ankle_l[half_n:] - np.array([self.step, self.rise])
         ankle_r[half_n:] = ankle_l[:half_n] + np.array([self.step, self.rise])
         rise_t = self.rise * t / self.half
-        for _ in range(4):
-            omega = math.sqrt(g / z_com)
-            xp_half = self._pelvis_x_half(offset, omega)
+
+        def build(xp_half):
             xp = np.concatenate([xp_half, xp_half + self.step])
             if self.spec.pelvis_bob == 'reach':
                 zp = self._reach_height(xp, ankle_l, ankle_r, h_max, rise_t, half_n)
@@ -412,20 +437,62 @@ class KinematicProgram:
                 zp0 = np.concatenate([bob, bob]) + rise_t + self.ankle_h
                 zp = zp0 + self._fit_height(xp, zp0, (ankle_l, ankle_r), h_max)
             pelvis = np.stack([xp, zp], axis=1)
-            q_left = self._ik(pelvis, ankle_l, rho_l)
+            return pelvis, self._ik(pelvis, ankle_l, rho_l)
+
+        # 1. inverse-pendulum plan, corrected for the pelvis-to-CoM offset
+        offset = np.zeros(half_n)
+        for _ in range(4):
+            omega = math.sqrt(g / z_com)
+            xp_half = self._pelvis_x_half(offset, omega)
+            pelvis, q_left = build(xp_half)
             q_right = np.roll(q_left, -half_n, axis=0)  # right leg = left half a period later
             ox, oz = self._com_offset(th, pelvis[:half_n], q_left[:half_n], q_right[:half_n])
             offset = ox
             z_com = float(np.mean(pelvis[:half_n, 1] - self.rise * th / self.half + oz))
+        omega = math.sqrt(g / z_com)
+        # 2. refinement with the exact multibody ZMP (psi = theta = 0): the sagittal ZMP error
+        #    e moves the pelvis by the periodic solution of dx'' - w^2 dx = w^2 e
+        self.refine_history = []
+        for _ in range(self.spec.refine):
+            e = self._zmp_error(t, q_left, half_n)
+            self.refine_history.append(float(np.sqrt(np.mean(e * e))))
+            dx, _, _ = lipm_periodic(-e, self.half, 0.0, omega)
+            xp_half = xp_half + dx
+            pelvis, q_left = build(xp_half)
+        if self.spec.refine:
+            e = self._zmp_error(t, q_left, half_n)
+            self.refine_history.append(float(np.sqrt(np.mean(e * e))))
         hip_h = float(np.mean(pelvis[:, 1] - rise_t) - self.ankle_h)
         self.hip_height = hip_h
         if self.spec.pelvis_bob == 'reach':
             zr = pelvis[:half_n, 1] - rise_t[:half_n]
             self.pelvis_bob = 0.5 * float(zr.max() - zr.min())
         self.com_height = z_com
-        self.omega = math.sqrt(g / z_com)
+        self.omega = omega
         self._rho = rho_l
         return _Plan(t, pelvis, ankle_l, q_left)
+
+    def _zmp_error(self, t: np.ndarray, q_left: np.ndarray, half_n: int) -> np.ndarray:
+        """Return x_ZMP(actual) - x_ZMP(law) over the half step for psi = theta = 0."""
+        from .zmp import ZmpDynamics       # local import: zmp does not depend on gait
+        n = len(t)
+        c = np.fft.rfft(q_left, axis=0)
+        c[self._harmonics + 1:] = 0.0         # the derivatives of the program as it is stored
+        w = 2 * np.pi * np.fft.rfftfreq(n, d=self.T / n)
+        q = [np.fft.irfft(c * (1j * w[:, None]) ** k, n, axis=0) for k in range(3)]
+        zd = ZmpDynamics(self.bm)
+        law = self.zmp_law(t[:half_n])
+        a = self.anchor_position(0)
+        e = np.zeros(half_n)
+        co, dco, ddco = np.zeros(8), np.zeros(8), np.zeros(8)
+        for i in range(half_n):
+            j = (i + half_n) % n
+            for dst, src in ((co, q[0]), (dco, q[1]), (ddco, q[2])):
+                dst[0:3] = src[i, ::-1]
+                dst[3:6] = src[j, ::-1]
+            zd.place(co, dco, ddco, 'l', a)
+            e[i] = zd.zmp_point(a[2] + law[i, 2])[0] - (a[0] + law[i, 0])
+        return e
 
     def _ik(self, pelvis: np.ndarray, ankle: np.ndarray, rho: np.ndarray) -> np.ndarray:
         dx = ankle[:, 0] - pelvis[:, 0]
@@ -445,7 +512,7 @@ class KinematicProgram:
                 lo = h
         return lo
 
-    def _reach_height(self, xp, ankle_l, ankle_r, h_max, rise_t, half_n, harmonics=3):
+    def _reach_height(self, xp, ankle_l, ankle_r, h_max, rise_t, half_n, harmonics=1):
         """Return the hip height: as high as both legs' reach allows, smooth (C2) and periodic.
 
         The raw limit min over the legs of z_ankle + sqrt(h_max^2 - dx^2) is low-passed to its
@@ -464,17 +531,36 @@ class KinematicProgram:
         return np.concatenate([low, low]) + rise_t
 
     # --- evaluation ----------------------------------------------------------------------
-    def legs(self, t, nu: int = 0) -> np.ndarray:
-        """Return the six program joints (PROGRAM_JOINTS order) or their nu-th derivative at t.
+    def _series(self, t) -> tuple:
+        """Return the left leg's (hip, knee, ankle) and two derivatives at times t."""
+        tt = np.asarray(t, dtype=float)
+        ph = np.multiply.outer(tt, self._k)              # (..., K)
+        cs, sn = np.cos(ph), np.sin(ph)
+        K = len(self._k)
+        a, b = self._ab[:K], self._ab[K:]
+        k = self._k
+        q = self._a0 + cs @ a + sn @ b
+        dq = sn @ (-k[:, None] * a) + cs @ (k[:, None] * b)
+        ddq = -(cs @ (k[:, None] ** 2 * a) + sn @ (k[:, None] ** 2 * b))
+        return q, dq, ddq
 
-        ``t`` may be a scalar (shape (6,)) or an array (shape (n, 6)).
+    def legs_all(self, t) -> tuple:
+        """Return the six program joints (PROGRAM_JOINTS order) and their two derivatives at t.
+
+        ``t`` may be a scalar (each of shape (6,)) or an array (each of shape (n, 6)).
         """
         tt = np.asarray(t, dtype=float)
-        tl = np.mod(tt, self.T)
-        tr = np.mod(tt + self.half, self.T)
-        ql = self._splines(tl, nu)        # (..., 3): hip, knee, ankle
-        qr = self._splines(tr, nu)
-        return np.concatenate([ql[..., ::-1], qr[..., ::-1]], axis=-1)
+        both = np.stack([tt, tt + self.half], axis=-1)      # left, right (half a period later)
+        q, dq, ddq = self._series(both)                     # (..., 2, 3)
+        out = []
+        for x in (q, dq, ddq):
+            x = x[..., ::-1]                                # (ankle, knee, hip)
+            out.append(x.reshape(*x.shape[:-2], 6))
+        return tuple(out)
+
+    def legs(self, t, nu: int = 0) -> np.ndarray:
+        """Return the six program joints (PROGRAM_JOINTS order) or their nu-th derivative at t."""
+        return self.legs_all(t)[nu]
 
     def anchor(self, t: float) -> tuple:
         """Return (half-step index k, anchor side, anchor sole position, local time) at t."""
