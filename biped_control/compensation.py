@@ -1,0 +1,193 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The compensating-moment block of Fig. 18: eqs. 19-30 (the second compensation method).
+
+The external synergy beta (absolute angles, :data:`biped_control.zmp.EXTERNAL_ANGLES`) is
+driven towards the ideal one beta° only through the internal synergy phi* (eq. 25
+``beta = B phi* + const``).  Chain: the deviation criterion J (eq. 19) -> the accelerations
+beta''(t1) that zero J after tau (eq. 24) -> the internal accelerations phi*'' = B^-1 beta''
+(eq. 26) -> the drive moments through the sensitivity matrix A (eqs. 27-28).
+
+Misprints (as printed in /work/shared/seed)
+    * eq. 23: the first bracket reads ``beta_i(t2) + beta_i'(t1) tau``; by eq. 21 it must be
+      ``beta_i(t1) + beta_i'(t1) tau`` (= beta_i(t2)), as eq. 24 indeed uses.
+    * after eq. 24: "the nominator is always positive" refers to the DENOMINATOR
+      ``c1 tau + c2``, positive for non-negative weights (not both c1, c2 zero) and tau > 0.
+    * eq. 29 ``dM = A^-1 d(phi*'')`` is dimensionally wrong: ``A`` is n x (n+1) (8 x 10 here),
+      has no inverse, and eq. 27 maps accelerations to moments, so ``dM = A d(phi*'')``.
+    * eq. 30 ``dM = A^-1 B^-1 d(beta)`` must read ``dM = A B^-1 d(beta'')``: the increment is
+      the ACCELERATION increment ``beta''(eq. 24) - beta°''`` (eqs. 26, 29), not an angle one.
+
+Closed-loop behaviour (derived here, not in the paper)
+    Applying eq. 24 continuously with the exact ideal synergy, the deviation ``e = beta - beta°``
+    obeys, to first order in tau, ``(c1 tau + c2) e'' + (c0 tau + c1) e' + c0 e = 0``: stable for
+    positive weights, with ``omega^2 = c0 / (c1 tau + c2)``; and then
+    ``J = tau [c0 c1 e + (c1^2 - c0 c2) e'] / (c1 tau + c2)`` -> 0.  Small tau means large
+    moments (the paper's trade-off between compensation quality and power).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .transducer import perturbation_directions, SAGITTAL_BETAS
+
+
+def criterion(beta: ArrayLike, dbeta: ArrayLike, ddbeta: ArrayLike, beta_nom: ArrayLike,
+              dbeta_nom: ArrayLike, ddbeta_nom: ArrayLike, c0: ArrayLike, c1: ArrayLike,
+              c2: ArrayLike) -> np.ndarray:
+    """Return J_i of eq. 19 (eq. 20: the vector J), elementwise over the segments i.
+
+    ``J_i = c0_i (beta_i - beta°_i) + c1_i (beta_i' - beta°_i') + c2_i (beta_i'' - beta°_i'')``,
+    all at the same time t (the print omits the ``(t)`` of beta°_i').
+    """
+    b = [np.asarray(v, float) for v in (beta, dbeta, ddbeta, beta_nom, dbeta_nom, ddbeta_nom)]
+    return (np.asarray(c0, float) * (b[0] - b[3]) + np.asarray(c1, float) * (b[1] - b[4])
+            + np.asarray(c2, float) * (b[2] - b[5]))
+
+
+def demanded_accelerations(beta: ArrayLike, dbeta: ArrayLike, beta_nom_t2: ArrayLike,
+                           dbeta_nom_t2: ArrayLike, ddbeta_nom_t2: ArrayLike, c0: ArrayLike,
+                           c1: ArrayLike, c2: ArrayLike, tau: float,
+                           second_order: bool = False) -> np.ndarray:
+    """Return beta''(t1) of eq. 24: the accelerations that zero J_i at t2 = t1 + tau.
+
+    ``beta``, ``dbeta`` are measured at t1; the ideal synergy is taken at t2.  With eqs. 21-22
+    (``beta(t2) = beta + beta' tau``, ``beta'(t2) = beta' + beta'' tau``, beta'' constant) eq.
+    23 is linear in beta''(t1) and gives eq. 24:
+
+        ``beta'' = [c2 beta°''(t2) - c0 (beta + beta' tau - beta°(t2))
+        - c1 (beta' - beta°'(t2))] / (c1 tau + c2)``.
+
+    ``second_order=True`` keeps the ``beta'' tau^2 / 2`` term that eq. 21 drops (exact for a
+    constant acceleration): the denominator becomes ``c0 tau^2 / 2 + c1 tau + c2``.  Vectorized
+    over i; the weights broadcast.  Raises ``ValueError`` for a non-positive denominator.
+    """
+    c0, c1, c2 = (np.asarray(c, float) for c in (c0, c1, c2))
+    if not tau > 0:
+        raise ValueError(f'tau must be positive, got {tau}')
+    den = c1 * tau + c2 + (0.5 * c0 * tau * tau if second_order else 0.0)
+    if np.any(den <= 0):
+        raise ValueError(f'eq. 24: the denominator c1 tau + c2 must be positive, got {den}')
+    b, db = np.asarray(beta, float), np.asarray(dbeta, float)
+    num = (c2 * np.asarray(ddbeta_nom_t2, float)
+           - c0 * (b + db * tau - np.asarray(beta_nom_t2, float))
+           - c1 * (db - np.asarray(dbeta_nom_t2, float)))
+    return num / den
+
+
+def internal_accelerations(B: np.ndarray, ddbeta: ArrayLike) -> np.ndarray:
+    """Return phi*'' = B^-1 beta'' (eq. 26; B of eq. 25 is constant, so it holds for rates)."""
+    return np.linalg.solve(np.asarray(B, float), np.asarray(ddbeta, float))
+
+
+def moment_increments(A: np.ndarray, ddphi_star: ArrayLike) -> np.ndarray:
+    """Return dM = A d(phi*'') (eqs. 27-29): the drive-moment increments, A n x (n+1).
+
+    Eq. 29 is printed ``dM = A^-1 d(phi*'')``, which is dimensionally wrong (A is 8 x 10 and
+    maps accelerations to moments by eq. 27); the right form is used here.
+    """
+    return np.asarray(A, float) @ np.asarray(ddphi_star, float)
+
+
+def compensating_moments(A: np.ndarray, B: np.ndarray, dddbeta: ArrayLike) -> np.ndarray:
+    """Return dM = A B^-1 d(beta'') (eq. 30 corrected): the vector of compensating moments.
+
+    ``dddbeta`` is the acceleration increment of the external angles (eq. 24 minus the ideal
+    acceleration); the print's ``A^-1 B^-1 d(beta)`` is wrong twice (module docstring).
+    """
+    return moment_increments(A, internal_accelerations(B, dddbeta))
+
+
+class Compensator:
+    """The compensating block of Fig. 18 (eqs. 19-30) for one support phase (fixed B).
+
+    ``c0``, ``c1``, ``c2`` [1, s, s^2 times a common unit] are the weights of eq. 19 (scalars or
+    one per external angle), ``tau`` [s] the interval of eq. 21, ``A_of_t`` the sensitivity
+    matrix of eq. 28 (``n x (n+1)``; an array or a callable ``t -> A``, e.g. the matrix along
+    the nominal gait; called once at t = 0 to check its shape) and ``B`` the matrix of eq. 25
+    (``(n+1) x (n+1)``).
+    """
+
+    def __init__(self, c0: ArrayLike, c1: ArrayLike, c2: ArrayLike, tau: float,
+                 A_of_t: np.ndarray | Callable[[float], np.ndarray], B: np.ndarray,
+                 second_order: bool = False):
+        """Store the weights and matrices; check shapes and the eq. 24 denominator."""
+        self.c0, self.c1, self.c2 = (np.asarray(c, float) for c in (c0, c1, c2))
+        self.tau = float(tau)
+        self.second_order = second_order
+        self.B = np.asarray(B, float)
+        n1 = self.B.shape[0]
+        if self.B.shape != (n1, n1):
+            raise ValueError(f'B must be square, got {self.B.shape}')
+        self._A = A_of_t
+        A = self.A(0.0)
+        if A.ndim != 2 or A.shape[1] != n1:
+            raise ValueError(f'A must have {n1} columns (phi*), got {A.shape}')
+        demanded_accelerations(np.zeros(n1), np.zeros(n1), np.zeros(n1), np.zeros(n1),
+                               np.zeros(n1), self.c0, self.c1, self.c2, self.tau,
+                               second_order)
+
+    def A(self, t: float) -> np.ndarray:
+        """Return the sensitivity matrix at time ``t``."""
+        return np.asarray(self._A(t) if callable(self._A) else self._A, float)
+
+    def criterion(self, beta: ArrayLike, dbeta: ArrayLike, ddbeta: ArrayLike,
+                  beta_nom: ArrayLike, dbeta_nom: ArrayLike, ddbeta_nom: ArrayLike
+                  ) -> np.ndarray:
+        """Return J of eqs. 19-20 with this block's weights."""
+        return criterion(beta, dbeta, ddbeta, beta_nom, dbeta_nom, ddbeta_nom,
+                         self.c0, self.c1, self.c2)
+
+    def demanded(self, beta: ArrayLike, dbeta: ArrayLike, beta_nom_t2: ArrayLike,
+                 dbeta_nom_t2: ArrayLike, ddbeta_nom_t2: ArrayLike) -> np.ndarray:
+        """Return beta''(t1) of eq. 24 with this block's weights and tau."""
+        return demanded_accelerations(beta, dbeta, beta_nom_t2, dbeta_nom_t2, ddbeta_nom_t2,
+                                      self.c0, self.c1, self.c2, self.tau, self.second_order)
+
+    def moments(self, beta: ArrayLike, dbeta: ArrayLike, beta_nom_t2: ArrayLike,
+                dbeta_nom_t2: ArrayLike, ddbeta_nom_t2: ArrayLike, t: float = 0.0,
+                ddbeta_nom_t1: ArrayLike | None = None) -> np.ndarray:
+        """Return the compensating moments dM (n,) at t1 = ``t``: eqs. 24, 26, 29-30.
+
+        ``beta``, ``dbeta`` are the measured external angles and rates at t1; the ideal synergy
+        is given at t2 = t1 + tau.  ``dM = A(t) B^-1 (beta''(eq. 24) - beta°''(t1))``, where
+        ``beta°''(t1)`` (default: ``ddbeta_nom_t2``, eq. 22) is the acceleration the nominal
+        drive torques already produce.  Zero when the motion is on the ideal synergy.
+        """
+        dd = self.demanded(beta, dbeta, beta_nom_t2, dbeta_nom_t2, ddbeta_nom_t2)
+        ref = ddbeta_nom_t2 if ddbeta_nom_t1 is None else ddbeta_nom_t1
+        return compensating_moments(self.A(t), self.B, dd - np.asarray(ref, float))
+
+    def moments_from_increments(self, ddpsi: float, ddtheta: float, t: float = 0.0,
+                                betas: Sequence[str] = SAGITTAL_BETAS,
+                                gain: float = -1.0) -> np.ndarray:
+        """Return the moments (n,) for the transducer path: eq. 38's increments through eq. 30.
+
+        The two acceleration increments (dpsi'', dtheta'') measured by the transducers (eqs.
+        35-39; "there exist only two increment types", footnote) are written as the external
+        increment ``d(beta'') = B (dpsi'' d_sag + dtheta'' d_front)`` (every angle of psi and
+        ``betas`` moves by dpsi'', :func:`biped_control.transducer.perturbation_directions`),
+        and eq. 30 gives ``dM = gain A(t) B^-1 d(beta'')``.  The default ``gain = -1`` returns
+        the moments that cancel the measured increments; ``gain = +1`` the ones producing them.
+        Needs the biped's 10 x 10 ``B`` (EXTERNAL_ANGLES); ``betas`` must match the set used
+        for the sensitivities.
+        """
+        d_sag, d_front = perturbation_directions(self.B, betas)
+        dddbeta = self.B @ (ddpsi * d_sag + ddtheta * d_front)
+        return gain * compensating_moments(self.A(t), self.B, dddbeta)
