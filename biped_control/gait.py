@@ -96,6 +96,7 @@ class GaitSpec:
     max_leg_extension: float
     swing_lead: float
     refine: int                    #: iterations of the multibody ZMP refinement of the pelvis
+    max_vertical_accel: float      #: in g, bound on the pelvis's vertical acceleration
     zmp: ZmpLawSpec
 
 
@@ -148,6 +149,7 @@ def parse_gait(data: Mapping, kind: str) -> GaitSpec:
         max_leg_extension=get(g, 'max_leg_extension', path, lo=0.5, hi=0.999),
         swing_lead=get(g, 'swing_lead', path, lo=0.0, hi=0.4),
         refine=get(g, 'refine', path, 'int', lo=0, hi=20),
+        max_vertical_accel=get(g, 'max_vertical_accel', path, lo=0.0, hi=0.9),
         zmp=law)
 
 
@@ -184,15 +186,19 @@ def winter_reference(l_thigh: float, l_shank: float) -> dict:
 
 
 def smoothstep(x: np.ndarray) -> np.ndarray:
-    """Return the C2 quintic step 10x^3 - 15x^4 + 6x^5 on [0, 1] (clipped outside)."""
+    """Return the C3 septic step 35x^4 - 84x^5 + 70x^6 - 20x^7 on [0, 1] (clipped outside).
+
+    Its first three derivatives vanish at both ends, so that pieces joined with it are C3 and
+    the Fourier series of the program converges fast (coefficients ~ k^-5).
+    """
     x = np.clip(x, 0.0, 1.0)
-    return x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+    return x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3)
 
 
 def bump(x: np.ndarray) -> np.ndarray:
-    """Return 64 x^3 (1-x)^3 on [0, 1]: peak 1 at 1/2, first two derivatives 0 at both ends."""
+    """Return 256 x^4 (1-x)^4 on [0, 1]: peak 1 at 1/2, first three derivatives 0 at the ends."""
     x = np.clip(x, 0.0, 1.0)
-    return 64.0 * x ** 3 * (1.0 - x) ** 3
+    return 256.0 * x ** 4 * (1.0 - x) ** 4
 
 
 class ZmpLaw:
@@ -222,7 +228,7 @@ class ZmpLaw:
         if b == 0.0:
             return 1.0 if u >= at else 0.0
         x = min(max((u - (at - b / 2)) / b, 0.0), 1.0)
-        return x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+        return x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3)
 
     def point(self, t: float) -> tuple:
         """Return the ZMP (x, y, z) at one time t of the half step (fast scalar path)."""
@@ -230,7 +236,7 @@ class ZmpLaw:
         u = t / self.half
         if u < self.ds:
             x = min(max(u / self.ds, 0.0), 1.0)
-            sig = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x) if z.blend > 0 else x
+            sig = x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3) if z.blend > 0 else x
             return ((z.toe - self.step) + sig * (z.heel - z.toe + self.step),
                     (-self.width - z.lateral) + sig * (self.width + 2 * z.lateral),
                     -self.rise + sig * self.rise)
@@ -334,6 +340,11 @@ class KinematicProgram:
         fg = bm.foot
         self.toe_pivot = np.array([fg.nominal[0] + p.transducers.d2, fg.sole_z])
         self.t_ds = spec.double_support * self.half
+        reach = spec.max_leg_extension * self.leg_reach()
+        if self.step > 1.4 * reach:
+            raise ValueError(f'a step of {self.step:.2f} m (S = {S:g}) is beyond what the legs '
+                             f'reach ({reach:.2f} m each at {spec.max_leg_extension:.3f} '
+                             f'extension)')
         self.zmp_law = ZmpLaw(spec, self.step, self.rise, self.width, self.half)
         self._n = samples
         self._harmonics = harmonics
@@ -347,6 +358,10 @@ class KinematicProgram:
         self.harmonics = harmonics
         q_fit = self._series(self._plan.t)[0]
         self.fit_error = float(np.max(np.abs(q_fit - self._plan.q_left)))
+
+    def leg_reach(self) -> float:
+        """Return thigh + shank length (hip to ankle, fully extended)."""
+        return self.l1 + self.l2
 
     # --- the synthesis -------------------------------------------------------------------
     def _heel_rise(self, rho: np.ndarray, pivot_x: float, pivot_z: float) -> np.ndarray:
@@ -491,7 +506,11 @@ class KinematicProgram:
                 dst[0:3] = src[i, ::-1]
                 dst[3:6] = src[j, ::-1]
             zd.place(co, dco, ddco, 'l', a)
-            e[i] = zd.zmp_point(a[2] + law[i, 2])[0] - (a[0] + law[i, 0])
+            try:
+                e[i] = zd.zmp_point(a[2] + law[i, 2])[0] - (a[0] + law[i, 0])
+            except ValueError as exc:      # no ZMP: the feet would have to pull on the ground
+                raise ValueError(f'the leg program is dynamically impossible at t = '
+                                 f'{t[i]:.3f} s ({exc})') from None
         return e
 
     def _ik(self, pelvis: np.ndarray, ankle: np.ndarray, rho: np.ndarray) -> np.ndarray:
@@ -526,6 +545,12 @@ class KinematicProgram:
         raw = lim[:half_n] - rise_t[:half_n]
         ck = np.fft.rfft(raw)
         ck[harmonics + 1:] = 0.0
+        # cap the vertical acceleration of the pelvis: |z''| <= a_max for each harmonic sum
+        w = 2 * np.pi * np.arange(len(ck)) / self.half
+        a_max = self.spec.max_vertical_accel * self.bm.params.gravity
+        peak = float(np.sum(2 * np.abs(ck[1:]) / half_n * w[1:] ** 2))
+        if peak > a_max:
+            ck[1:] *= a_max / peak
         low = np.fft.irfft(ck, half_n)
         low -= np.max(low - raw)
         return np.concatenate([low, low]) + rise_t

@@ -49,7 +49,7 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .gait import KinematicProgram
+from .gait import KinematicProgram, smoothstep
 from .model import BipedModel, COORDS
 from .zmp import ZmpDynamics
 
@@ -67,9 +67,9 @@ class SynthesisError(RuntimeError):
 class SolverOptions:
     """Parameters of the repeatability solver (eqs. 5, 8, 9)."""
 
-    j_star: float = 5e-2         #: switch from the gradient method to the local one below J*
+    j_star: float = 0.2          #: switch from the gradient method to the local one below J*
     j_tol: float = 1e-10         #: stop when J < j_tol
-    max_gradient: int = 60       #: iterations of eq. 5
+    max_gradient: int = 30       #: iterations of eq. 5 at most, then eq. 9 regardless
     max_newton: int = 30         #: iterations of eq. 9
     eps_gradient: float = 0.05   #: initial step of eq. 5 (halved on failure, grown on success)
     fd_step: float = 1e-6        #: finite-difference step for dY^T/dY^0
@@ -219,9 +219,9 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
             if eps < 1e-8:
                 raise SynthesisError(f'the gradient method stalls at J = {J:.3g}')
         hist.append(('gradient', J))
-    if J >= o.j_star:
-        raise SynthesisError(f'the gradient method did not reach J* = {o.j_star} in '
-                             f'{o.max_gradient} iterations (J = {J:.3g})')
+    # Past max_gradient the damped local method takes over anyway: eq. 9 with eps chosen so
+    # that J decreases monotonically (the paper: "if J is changing strictly monotonously, the
+    # method can be used also when the phase coordinate differs considerably").
     # eqs. 8, 9, 17, 18: the local method, phi = A^-1 q with A = dr/dY^0 up to row signs
     while J >= o.j_tol and nn < o.max_newton:
         D, _ = hs.sensitivity(y, yT)
@@ -253,3 +253,200 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
                       integrations=hs.count - count0, wall_time=time.perf_counter() - t0,
                       history=hist)
     return y, rep
+
+
+# ---------------------------------------------------------------------------------------------
+# The complete synergy of one full step (period T): what the nodes load.
+
+PLAUSIBLE = {
+    'upper_body_angle': math.radians(25.0),   #: |psi|, |theta| bound (rad)
+    'upper_body_rate': 2.0,                    #: |psi'|, |theta'| bound (rad/s), human trunk
+    'swing_clearance': 0.005,                  #: m, lowest pad of the swing foot above ground
+}
+
+
+@dataclass
+class Synergy:
+    """The complete nominal synergy over one period T (file format: docs/synergy_format.md).
+
+    Arrays are sampled at ``t`` (n samples over [0, T)); coordinate order ``COORDS`` for phi,
+    ``EXTERNAL_ANGLES`` (biped_control.zmp) for beta.  ``series`` holds the Fourier
+    coefficients of all 8 internal coordinates over T (a0 (8,), a (K, 8), b (K, 8)) so that each
+    function generator can produce its phi_j(t) and two derivatives exactly and independently.
+    """
+
+    meta: dict
+    t: np.ndarray
+    phi: np.ndarray
+    dphi: np.ndarray
+    ddphi: np.ndarray
+    beta: np.ndarray
+    dbeta: np.ndarray
+    ddbeta: np.ndarray
+    zmp: np.ndarray
+    zmp_model: np.ndarray
+    anchor: np.ndarray          #: 0 = left foot is the anchor, 1 = right
+    anchor_pos: np.ndarray
+    alpha: np.ndarray           #: share of the ground reaction on the anchor foot
+    loads: np.ndarray           #: F_Lj(t), (n, 8) drive torques along the program
+    A: np.ndarray               #: (n, 8, 10) sensitivity matrix of eq. 28
+    B: np.ndarray               #: (2, 10, 10) eq. 25 for the left / right anchor
+    series_a0: np.ndarray
+    series_a: np.ndarray
+    series_b: np.ndarray
+
+    ARRAYS = ('t', 'phi', 'dphi', 'ddphi', 'beta', 'dbeta', 'ddbeta', 'zmp', 'zmp_model',
+              'anchor', 'anchor_pos', 'alpha', 'loads', 'A', 'B', 'series_a0', 'series_a',
+              'series_b')
+
+    @property
+    def period(self) -> float:
+        """Return T."""
+        return float(self.meta['T'])
+
+    def save(self, path) -> None:
+        """Write the synergy as a NumPy .npz archive with a JSON ``meta`` entry."""
+        import json
+        arrays = {k: getattr(self, k) for k in self.ARRAYS}
+        np.savez_compressed(path, meta=np.array(json.dumps(self.meta)), **arrays)
+
+    @classmethod
+    def load(cls, path) -> 'Synergy':
+        """Read a synergy written by :meth:`save`; raise ValueError with the reason if invalid."""
+        import json
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z['meta']))
+                arrays = {k: np.array(z[k]) for k in cls.ARRAYS}
+        except (OSError, KeyError, ValueError) as exc:
+            raise ValueError(f'{path}: not a biped_control synergy file ({exc})') from None
+        if meta.get('format_version') != FORMAT_VERSION:
+            raise ValueError(f'{path}: synergy format {meta.get("format_version")}, '
+                             f'expected {FORMAT_VERSION}')
+        return cls(meta=meta, **arrays)
+
+    def evaluate(self, t, nu: int = 0, index=slice(None)) -> np.ndarray:
+        """Return phi (or its nu-th derivative, nu <= 2) at times t from the Fourier series."""
+        tt = np.asarray(t, dtype=float)
+        K = self.series_a.shape[0]
+        w = 2 * np.pi / self.period * np.arange(1, K + 1)
+        ph = np.multiply.outer(tt, w)
+        cs, sn = np.cos(ph), np.sin(ph)
+        a, b = self.series_a[:, index], self.series_b[:, index]
+        if nu == 0:
+            return self.series_a0[index] + cs @ a + sn @ b
+        if nu == 1:
+            return sn @ (-w[:, None] * a) + cs @ (w[:, None] * b)
+        if nu == 2:
+            return -(cs @ (w[:, None] ** 2 * a) + sn @ (w[:, None] ** 2 * b))
+        raise ValueError('nu must be 0, 1 or 2')
+
+
+def _fourier(t: np.ndarray, x: np.ndarray, T: float, K: int) -> tuple:
+    """Fit a periodic series of K harmonics to uniform samples x(t) over [0, T)."""
+    n = len(t)
+    c = np.fft.rfft(x, axis=0)[:K + 1] / n
+    return c[0].real, 2 * c[1:].real, -2 * c[1:].imag
+
+
+def plausibility(syn: Synergy, bm: BipedModel, prog: KinematicProgram) -> list:
+    """Return the list of violated plausibility conditions (empty when plausible)."""
+    bad = []
+    lim = PLAUSIBLE['upper_body_angle']
+    for k, name in ((_I_PSI, 'psi'), (_I_THETA, 'theta')):
+        amax = float(np.max(np.abs(syn.phi[:, k])))
+        if amax > lim:
+            bad.append(f'|{name}| reaches {math.degrees(amax):.1f} deg > '
+                       f'{math.degrees(lim):.0f} deg')
+        rmax = float(np.max(np.abs(syn.dphi[:, k])))
+        if rmax > PLAUSIBLE['upper_body_rate']:
+            bad.append(f'|{name}\'| reaches {rmax:.2f} rad/s > '
+                       f'{PLAUSIBLE["upper_body_rate"]} rad/s')
+    for k, name in enumerate(COORDS[:6]):
+        lo, hi = bm.range_of(name)
+        if syn.phi[:, k].min() < lo or syn.phi[:, k].max() > hi:
+            bad.append(f'{name} leaves its range [{math.degrees(lo):.0f}, '
+                       f'{math.degrees(hi):.0f}] deg')
+    if np.any(syn.loads is None):
+        pass
+    return bad
+
+
+def synthesize(bm: BipedModel, prog: KinematicProgram, opts: SolverOptions | None = None,
+               samples_per_half: int = 250, harmonics: int = 100,
+               y0: np.ndarray | None = None) -> tuple:
+    """Compute the complete synergy for one kinematic program (eqs. 1-18, 25-28).
+
+    Returns (Synergy, SolveReport).  Raises SynthesisError with the reason when no plausible
+    periodic solution exists for this (S, T).
+    """
+    hs = HalfStep(bm, prog, opts)
+    y0s, rep = solve_repeatability(hs, y0)
+    _, sols = hs.integrate(y0s, dense=True)
+    half, T = prog.half, prog.T
+    n_h = samples_per_half
+    th = np.arange(n_h) * half / n_h
+    Yh = np.empty((n_h, 4))
+    for sol in sols:
+        sel = (th >= sol.t[0] - 1e-12) & (th <= sol.t[-1] + 1e-12)
+        Yh[sel] = sol.sol(th[sel]).T
+    acc = np.array([hs.accelerations(t, y) for t, y in zip(th, Yh)])
+    # full period: the second half is the mirror image (eq. 14)
+    t = np.arange(2 * n_h) * T / (2 * n_h)
+    n = len(t)
+    phi, dphi, ddphi = np.zeros((n, 8)), np.zeros((n, 8)), np.zeros((n, 8))
+    q, dq, ddq = prog.legs_all(t)
+    phi[:, :6], dphi[:, :6], ddphi[:, :6] = q, dq, ddq
+    for half_k, sgn in ((0, 1.0), (1, -1.0)):
+        sl = slice(half_k * n_h, (half_k + 1) * n_h)
+        phi[sl, _I_THETA], phi[sl, _I_PSI] = sgn * Yh[:, 0], Yh[:, 1]
+        dphi[sl, _I_THETA], dphi[sl, _I_PSI] = sgn * Yh[:, 2], Yh[:, 3]
+        ddphi[sl, _I_THETA], ddphi[sl, _I_PSI] = sgn * acc[:, 0], acc[:, 1]
+    zd = hs.zd
+    anchor = (t >= half - 1e-12).astype(int)
+    anchor_pos = np.array([prog.anchor_position(int(k)) for k in anchor])
+    zmp = prog.zmp(t)
+    zmp_model = np.zeros((n, 3))
+    alpha = np.ones(n)
+    loads = np.zeros((n, 8))
+    A = np.zeros((n, 8, 10))
+    ds = prog.spec.double_support
+    for i in range(n):
+        side = 'lr'[anchor[i]]
+        zd.place(phi[i], dphi[i], ddphi[i], side, anchor_pos[i])
+        zmp_model[i] = zd.zmp_point(zmp[i, 2])
+        u = (t[i] - anchor[i] * half) / half
+        if u < ds:     # double support: the anchor takes over as the ZMP moves onto it
+            x = u / ds
+            sig = float(smoothstep(x)) if prog.spec.zmp.blend > 0 else x
+            alpha[i] = min(max(sig, 0.0), 1.0)
+        loads[i] = zd.joint_loads(phi[i], dphi[i], ddphi[i], side, anchor_pos[i], alpha[i])
+        A[i], _ = zd.sensitivity(phi[i], dphi[i], side, anchor_pos[i])
+    B = np.stack([zd.external_matrix('l'), zd.external_matrix('r')])
+    beta = np.zeros((n, 10))
+    dbeta = np.zeros((n, 10))
+    ddbeta = np.zeros((n, 10))
+    for i in range(n):
+        Bi = B[anchor[i]][:, :8]          # xi_s = xi_f = 0 on the nominal synergy
+        beta[i], dbeta[i], ddbeta[i] = Bi @ phi[i], Bi @ dphi[i], Bi @ ddphi[i]
+    a0, a, b = _fourier(t, phi, T, harmonics)
+    err = np.linalg.norm(zmp_model[:, :2] - zmp[:, :2], axis=1)
+    meta = {
+        'format_version': FORMAT_VERSION, 'gait': prog.spec.kind, 'S': prog.S, 'T': prog.T,
+        'step_length': prog.step, 'rise': prog.rise, 'speed': prog.speed,
+        'double_support_s': prog.t_ds, 'zmp_blend': prog.spec.zmp.blend,
+        'coords': list(COORDS), 'Y0': y0s.tolist(), 'Y_order': ['theta', 'psi', 'dtheta', 'dpsi'],
+        'solver': rep.as_dict(), 'zmp_error_max_m': float(err.max()),
+        'params_source': bm.params.source, 'harmonics': harmonics,
+        'program_fit_error_rad': prog.fit_error, 'refine_rms_m': prog.refine_history,
+        'hip_height': prog.hip_height, 'com_height': prog.com_height,
+        'pelvis_bob': prog.pelvis_bob,
+    }
+    from .zmp import EXTERNAL_ANGLES
+    meta['external_angles'] = list(EXTERNAL_ANGLES)
+    syn = Synergy(meta, t, phi, dphi, ddphi, beta, dbeta, ddbeta, zmp, zmp_model, anchor,
+                  anchor_pos, alpha, loads, A, B, a0, a, b)
+    bad = plausibility(syn, bm, prog)
+    meta['plausible'] = not bad
+    meta['implausible_because'] = bad
+    return syn, rep

@@ -25,6 +25,7 @@ defaults: &defaults
   max_leg_extension: 0.985   # fraction of thigh+shank the hip-ankle distance may reach
   swing_lead: 0.0            # (0..0.4) fraction of the swing spent lifting before moving forward
   refine: 2                  # iterations correcting the pelvis plan with the exact multibody ZMP
+  max_vertical_accel: 0.3    # g; the pelvis bob is flattened (and lowered) to respect it
   zmp:
     t_ab: 0.40               # (T/2) support passes from heel to whole foot (Fig. 5)
     t_bc: 0.75               # (T/2) support passes from whole foot to toes; 0 < t_ab < t_bc < 1

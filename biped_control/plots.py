@@ -1,0 +1,167 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Plots of the synthesized synergy: Fig. 7's phase plane, the ZMP path, the (S, T) map."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .model import BipedModel, COORDS  # noqa: E402
+
+_PSI, _THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
+
+
+def phase_plane(syn, path: Path, title: str = '') -> None:
+    """Plot the closed psi-theta curve of Fig. 7 (degrees) and the two phase portraits."""
+    psi, th = np.degrees(syn.phi[:, _PSI]), np.degrees(syn.phi[:, _THETA])
+    dpsi, dth = np.degrees(syn.dphi[:, _PSI]), np.degrees(syn.dphi[:, _THETA])
+    fig, ax = plt.subplots(1, 3, figsize=(13, 4.2))
+    for a, x, y, xl, yl in ((ax[0], th, psi, 'theta [deg]', 'psi [deg]'),
+                            (ax[1], th, dth, 'theta [deg]', "theta' [deg/s]"),
+                            (ax[2], psi, dpsi, 'psi [deg]', "psi' [deg/s]")):
+        a.plot(np.append(x, x[0]), np.append(y, y[0]), 'k-', lw=1.2)
+        a.plot(x[0], y[0], 'ro', ms=4, label='t = 0 (left heel strike)')
+        a.set_xlabel(xl)
+        a.set_ylabel(yl)
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=8)
+    m = syn.meta
+    fig.suptitle(title or f"{m['gait']} gait, S = {m['S']:.2f}, T = {m['T']:.2f} s: "
+                 f"compensating coordinates (cf. Fig. 7), J = {m['solver']['J']:.1e}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _foot_outline(bm: BipedModel, n: np.ndarray, side_sign: float):
+    fg = bm.foot
+    x0, x1 = fg.heel_x - fg.nominal[0], fg.toe_x - fg.nominal[0]
+    w = bm.params.foot_width / 2
+    return np.array([[x0, -w], [x1, -w], [x1, w], [x0, w], [x0, -w]]) + n[:2]
+
+
+def zmp_path(syn, bm: BipedModel, path: Path) -> None:
+    """Plot the prescribed and the model's ZMP over two steps with the feet and triangles ABC."""
+    fig, ax = plt.subplots(figsize=(11, 3.8))
+    td = bm.params.transducers
+    tri = np.vstack([td.points(), td.points()[:1]])
+    steps = 4
+    step = syn.meta['step_length']
+    for k in range(-1, steps + 1):
+        y = bm.params.hip_width / 2 * (1 if k % 2 == 0 else -1)
+        n = np.array([k * step, y])
+        o = _foot_outline(bm, n, 1.0)
+        ax.plot(o[:, 0], o[:, 1], color='0.6', lw=1)
+        ax.plot(tri[:, 0] + n[0], tri[:, 1] + n[1], color='tab:blue', lw=0.8, alpha=0.7)
+    T = syn.period
+    for rep in range(steps // 2):
+        shift = np.array([2 * rep * step, 0.0])
+        lab = rep == 0
+        ax.plot(syn.zmp[:, 0] + shift[0], syn.zmp[:, 1], 'r-', lw=2, alpha=0.6,
+                label='prescribed ZMP law (Figs. 2, 5)' if lab else None)
+        ax.plot(syn.zmp_model[:, 0] + shift[0], syn.zmp_model[:, 1], 'k--', lw=1,
+                label='ZMP of the model along the synergy' if lab else None)
+    ax.set_aspect('equal')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_title(f"ZMP under the feet ({syn.meta['gait']}, S = {syn.meta['S']:.2f}, "
+                 f"T = {T:.2f} s; blue: transducer triangles A-B-C of Fig. 9)")
+    ax.legend(fontsize=8, loc='upper left')
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def joint_programs(syn, prog, path: Path) -> None:
+    """Plot the six leg programs and psi, theta over one period; Winter's curves for reference."""
+    t = syn.t / syn.period
+    fig, ax = plt.subplots(2, 3, figsize=(13, 6.5))
+    names = [('l_hip_pitch', 'hip'), ('l_knee', 'knee'), ('l_ankle_pitch', 'ankle')]
+    ref = prog.reference
+    for j, (nm, key) in enumerate(names):
+        a = ax[0, j]
+        a.plot(t * 100, np.degrees(syn.phi[:, COORDS.index(nm)]), 'k-', label='synthesized (left)')
+        if key in ref:
+            a.plot(ref['u'] * 100, np.degrees(ref[key]), color='tab:orange', lw=1,
+                   label='Winter App. A (level walking)')
+        a.set_title(nm)
+        a.set_xlabel('% of the period (left heel strike = 0)')
+        a.set_ylabel('deg')
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    for j, (k, nm) in enumerate(((_PSI, 'psi (trunk pitch)'), (_THETA, 'theta (frontal)'))):
+        a = ax[1, j]
+        a.plot(t * 100, np.degrees(syn.phi[:, k]), 'k-')
+        a.set_title(nm)
+        a.set_xlabel('% of the period')
+        a.set_ylabel('deg')
+        a.grid(alpha=0.3)
+    a = ax[1, 2]
+    for k in range(6):
+        a.plot(t * 100, syn.loads[:, k], lw=1, label=COORDS[k])
+    a.set_title('nominal servo loads F_L (N m)')
+    a.legend(fontsize=6, ncol=2)
+    a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def st_map(results: list, path: Path, gait: str) -> None:
+    """Plot the (S, T) map: where plausible periodic solutions exist and psi, theta amplitudes."""
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
+    Ss = sorted({r['S'] for r in results})
+    Ts = sorted({r['T'] for r in results})
+    for a, key, lab in ((ax[0], 'psi_amp_deg', 'psi amplitude [deg]'),
+                        (ax[1], 'theta_amp_deg', 'theta amplitude [deg]')):
+        grid = np.full((len(Ts), len(Ss)), np.nan)
+        for r in results:
+            if r['plausible']:
+                grid[Ts.index(r['T']), Ss.index(r['S'])] = r[key]
+        im = a.imshow(grid, origin='lower', aspect='auto', cmap='viridis',
+                      extent=_extent(Ss, Ts))
+        fig.colorbar(im, ax=a, label=lab)
+        for r in results:
+            if not r['plausible']:
+                a.plot(r['S'], r['T'], 'rx', ms=9, mew=2)
+        a.set_xlabel('S (step-length parameter, eq. 46)')
+        a.set_ylabel('T [s] (period)')
+        a.set_title(f'{gait}: {lab}; x = no plausible periodic solution')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _extent(xs, ys):
+    def edges(v):
+        if len(v) == 1:
+            return v[0] - 0.5, v[0] + 0.5
+        d0, d1 = (v[1] - v[0]) / 2, (v[-1] - v[-2]) / 2
+        return v[0] - d0, v[-1] + d1
+    x0, x1 = edges(xs)
+    y0, y1 = edges(ys)
+    return [x0, x1, y0, y1]
+
+
+def amplitude(x: np.ndarray) -> float:
+    """Return half the peak-to-peak excursion, in degrees."""
+    return 0.5 * math.degrees(float(np.max(x) - np.min(x)))

@@ -1,0 +1,242 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``synthesize_gait``: compute the nominal synergy of a gait and write it with its plots.
+
+Python API: :func:`synthesize_gait` (one gait), :func:`largest_plausible_S` (Fig. 7's T = 2 s
+case), :func:`st_map` (the analogue of Fig. 10).  Command line: ``ros2 run biped_control
+synthesize_gait --help`` (or ``python -m biped_control.synthesize``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+
+from .gait import GAIT_KINDS, KinematicProgram, load_gait
+from .model import BipedModel, COORDS
+from .params import ConfigError, load_params
+from .synergy import SolverOptions, Synergy, SynthesisError, synthesize
+from . import plots
+
+_PSI, _THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
+
+
+def summary(syn: Synergy) -> dict:
+    """Return the JSON summary of a synergy (what the README and docs quote)."""
+    m = dict(syn.meta)
+    m['psi_range_deg'] = [math.degrees(float(syn.phi[:, _PSI].min())),
+                          math.degrees(float(syn.phi[:, _PSI].max()))]
+    m['theta_range_deg'] = [math.degrees(float(syn.phi[:, _THETA].min())),
+                            math.degrees(float(syn.phi[:, _THETA].max()))]
+    m['psi_amp_deg'] = plots.amplitude(syn.phi[:, _PSI])
+    m['theta_amp_deg'] = plots.amplitude(syn.phi[:, _THETA])
+    m['joint_range_deg'] = {c: [math.degrees(float(syn.phi[:, k].min())),
+                                math.degrees(float(syn.phi[:, k].max()))]
+                            for k, c in enumerate(COORDS)}
+    m['peak_load_Nm'] = {c: float(np.max(np.abs(syn.loads[:, k]))) for k, c in enumerate(COORDS)}
+    return m
+
+
+def synthesize_gait(bm: BipedModel, gait: str = 'level', S: float = 1.0,
+                    T: float | None = None, gait_file: str | None = None,
+                    opts: SolverOptions | None = None, y0=None) -> tuple:
+    """Synthesize one gait; return (Synergy, KinematicProgram).  Raise SynthesisError."""
+    spec = load_gait(gait, gait_file)
+    try:
+        prog = KinematicProgram(bm, spec, S=S, T=T)
+    except ValueError as exc:
+        raise SynthesisError(f'no plausible periodic solution for {gait} S = {S:g}, T = '
+                             f'{T if T is not None else spec.period:g} s: {exc}') from None
+    try:
+        syn, _ = synthesize(bm, prog, opts, y0=y0)
+    except SynthesisError as exc:
+        raise SynthesisError(f'no plausible periodic solution for {gait} S = {S:g}, '
+                             f'T = {prog.T:g} s: {exc}') from None
+    if not syn.meta['plausible']:
+        raise SynthesisError(
+            f'no plausible periodic solution for {gait} S = {S:g}, T = {prog.T:g} s: '
+            + '; '.join(syn.meta['implausible_because']))
+    return syn, prog
+
+
+def write_outputs(syn: Synergy, prog: KinematicProgram, bm: BipedModel, folder: Path,
+                  make_plots: bool = True) -> dict:
+    """Write synergy.npz, summary.json and the plots into ``folder``; return the summary."""
+    folder.mkdir(parents=True, exist_ok=True)
+    syn.save(folder / 'synergy.npz')
+    s = summary(syn)
+    (folder / 'summary.json').write_text(json.dumps(s, indent=2))
+    if make_plots:
+        plots.phase_plane(syn, folder / 'phase_plane.png')
+        plots.zmp_path(syn, bm, folder / 'zmp_path.png')
+        plots.joint_programs(syn, prog, folder / 'joints.png')
+    return s
+
+
+def largest_plausible_S(bm: BipedModel, T: float = 2.0, gait: str = 'level',
+                        lo: float = 0.2, hi: float = 1.6, tol: float = 0.02,
+                        gait_file: str | None = None, log=None) -> tuple:
+    """Return (S, Synergy, program) for the largest S at period T with a plausible solution.
+
+    Bisection between ``lo`` (must be plausible) and ``hi``; the reason ``hi`` fails is kept in
+    the summary.  Raises SynthesisError if even ``lo`` has no plausible periodic solution.
+    """
+    best = None
+    try:
+        best = (lo, *synthesize_gait(bm, gait, lo, T, gait_file))
+    except SynthesisError as exc:
+        raise SynthesisError(f'no plausible periodic solution at T = {T} s even for S = {lo}: '
+                             f'{exc}') from None
+    why = None
+    try:
+        best = (hi, *synthesize_gait(bm, gait, hi, T, gait_file))
+        return best + (None,)
+    except SynthesisError as exc:
+        why = str(exc)
+    a, b = lo, hi
+    while b - a > tol:
+        mid = 0.5 * (a + b)
+        try:
+            best = (mid, *synthesize_gait(bm, gait, mid, T, gait_file, y0=best[1].meta['Y0']))
+            a = mid
+        except SynthesisError as exc:
+            b, why = mid, str(exc)
+        if log:
+            log(f'  fig7 bisection: S in [{a:.3f}, {b:.3f}]')
+    return best + (why,)
+
+
+def st_map(bm: BipedModel, S_values, T_values, gait: str = 'level',
+           gait_file: str | None = None, log=None) -> list:
+    """Solve over a grid of (S, T); return one record per point (the analogue of Fig. 10)."""
+    out = []
+    for T in T_values:
+        y0 = None
+        for S in S_values:
+            t0 = time.perf_counter()
+            rec = {'S': float(S), 'T': float(T)}
+            try:
+                syn, _ = synthesize_gait(bm, gait, S, T, gait_file, y0=y0)
+                y0 = syn.meta['Y0']
+                s = summary(syn)
+                rec.update(plausible=True, J=s['solver']['J'], psi_amp_deg=s['psi_amp_deg'],
+                           theta_amp_deg=s['theta_amp_deg'], psi_range_deg=s['psi_range_deg'],
+                           theta_range_deg=s['theta_range_deg'])
+            except SynthesisError as exc:
+                rec.update(plausible=False, reason=str(exc))
+            rec['seconds'] = time.perf_counter() - t0
+            out.append(rec)
+            if log:
+                log(f"  map S = {S:.2f} T = {T:.2f}: "
+                    + ('plausible' if rec['plausible'] else 'none: ' + rec['reason'][:80]))
+    return out
+
+
+def _range(text: str) -> list:
+    try:
+        a, b, n = text.split(':')
+        return [float(x) for x in np.linspace(float(a), float(b), int(n))]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected LO:HI:N, got {text!r}') from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser."""
+    p = argparse.ArgumentParser(
+        prog='synthesize_gait',
+        description='Synthesize the nominal synergy of a biped gait (Vukobratovic & Stepanenko '
+                    '1972, eqs. 1-18) and write synergy.npz, summary.json and plots.')
+    p.add_argument('--gait', default='all', choices=GAIT_KINDS + ('all',),
+                   help='gait type of Fig. 4 (default: all three)')
+    p.add_argument('-S', type=float, default=1.0, help='step-length parameter S of eq. 46')
+    p.add_argument('-T', type=float, default=None, help='period T in s (default: the natural T0)')
+    p.add_argument('--out', type=Path, default=Path('out/synergy'), help='output folder')
+    p.add_argument('--biped', default=None,
+                   help='biped parameter file (default config/biped.yaml)')
+    p.add_argument('--gaits', default=None, help='gait file (default config/gait.yaml)')
+    p.add_argument('--fig7', action='store_true',
+                   help="also solve Fig. 7's case: T = 2 s with the largest plausible S")
+    p.add_argument('--map', action='store_true', help='also compute the (S, T) map (Fig. 10)')
+    p.add_argument('--map-S', type=_range, default=_range('0.6:1.4:5'), metavar='LO:HI:N')
+    p.add_argument('--map-T', type=_range, default=_range('0.8:2.0:4'), metavar='LO:HI:N')
+    p.add_argument('--no-plots', action='store_true', help='write no PNG files')
+    p.add_argument('-q', '--quiet', action='store_true', help='print only errors')
+    return p
+
+
+def main(argv=None) -> int:
+    """Run the command line; return the exit status (0 ok, 1 no solution, 2 bad input)."""
+    args = build_parser().parse_args(argv)
+    log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
+    try:
+        bm = BipedModel(load_params(args.biped))
+        kinds = GAIT_KINDS if args.gait == 'all' else (args.gait,)
+        for k in kinds:
+            load_gait(k, args.gaits)       # validate every requested gait before solving
+    except ConfigError as exc:
+        print(f'synthesize_gait: error: {exc}', file=sys.stderr)
+        return 2
+    status = 0
+    index = {}
+    for k in kinds:
+        t0 = time.perf_counter()
+        try:
+            syn, prog = synthesize_gait(bm, k, args.S, args.T, args.gaits)
+        except SynthesisError as exc:
+            print(f'synthesize_gait: {exc}', file=sys.stderr)
+            index[k] = {'error': str(exc)}
+            status = 1
+            continue
+        s = write_outputs(syn, prog, bm, args.out / k, not args.no_plots)
+        index[k] = {'folder': str(args.out / k), 'S': s['S'], 'T': s['T'], 'J': s['solver']['J']}
+        log(f"{k}: S = {s['S']:.2f}, T = {s['T']:.2f} s, J = {s['solver']['J']:.2e} "
+            f"({s['solver']['gradient_iterations']} gradient + "
+            f"{s['solver']['newton_iterations']} Newton iterations), ZMP error "
+            f"{s['zmp_error_max_m'] * 1e3:.2e} mm, psi {s['psi_range_deg'][0]:.1f}..."
+            f"{s['psi_range_deg'][1]:.1f} deg, theta {s['theta_range_deg'][0]:.1f}..."
+            f"{s['theta_range_deg'][1]:.1f} deg [{time.perf_counter() - t0:.0f} s] "
+            f"-> {args.out / k}")
+    if args.fig7:
+        try:
+            S, syn, prog, why = largest_plausible_S(bm, 2.0, 'level', gait_file=args.gaits,
+                                                    log=log)
+            s = write_outputs(syn, prog, bm, args.out / 'fig7', not args.no_plots)
+            s['limit_reason'] = why
+            (args.out / 'fig7' / 'summary.json').write_text(json.dumps(s, indent=2))
+            index['fig7'] = {'S': S, 'T': 2.0, 'next_S_fails_because': why}
+            log(f'fig7: largest plausible S at T = 2 s is {S:.3f} (beyond: {why})')
+        except SynthesisError as exc:
+            print(f'synthesize_gait: fig7: {exc}', file=sys.stderr)
+            status = 1
+    if args.map:
+        recs = st_map(bm, args.map_S, args.map_T, 'level', args.gaits, log)
+        (args.out / 'map').mkdir(parents=True, exist_ok=True)
+        (args.out / 'map' / 'map.json').write_text(json.dumps(recs, indent=2))
+        if not args.no_plots:
+            plots.st_map(recs, args.out / 'map' / 'st_map.png', 'level')
+        index['map'] = {'points': len(recs), 'plausible': sum(r['plausible'] for r in recs)}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / 'index.json').write_text(json.dumps(index, indent=2))
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

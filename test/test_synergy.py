@@ -1,0 +1,162 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The computed synergy (eqs. 1-18): closure, ZMP law, plausibility, file round trip."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from biped_control.gait import KinematicProgram, load_gait
+from biped_control.model import BipedModel, COORDS
+from biped_control.synergy import ETA, HalfStep, Synergy, SynthesisError, synthesize
+from biped_control.synthesize import largest_plausible_S, synthesize_gait
+from biped_control.zmp import ZmpDynamics
+
+PSI, THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
+CASES = [('level', 1.0, None), ('level', 0.8, None), ('level', 1.2, None),
+         ('upstairs', 1.0, None), ('downstairs', 1.0, None)]
+
+
+@pytest.fixture(scope='module')
+def bm():
+    """Return the default biped."""
+    return BipedModel()
+
+
+@pytest.fixture(scope='module')
+def solved(bm, tmp_path_factory):
+    """Synthesize every case once; store each synergy to disk and read it back."""
+    out = {}
+    folder = tmp_path_factory.mktemp('syn')
+    for kind, S, T in CASES:
+        syn, prog = synthesize_gait(bm, kind, S, T)
+        path = folder / f'{kind}_{S}.npz'
+        syn.save(path)
+        out[(kind, S, T)] = (Synergy.load(path), prog)
+    return out
+
+
+def _zmp_error(bm, syn):
+    """Re-evaluate the model's ZMP along the stored synergy with a fresh model instance."""
+    zd = ZmpDynamics(BipedModel(bm.params))
+    err = []
+    for i in range(len(syn.t)):
+        zd.place(syn.phi[i], syn.dphi[i], syn.ddphi[i], 'lr'[int(syn.anchor[i])],
+                 syn.anchor_pos[i])
+        p = zd.zmp_point(syn.zmp[i, 2])
+        err.append(np.linalg.norm(p[:2] - syn.zmp[i, :2]))
+    return np.array(err)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('case', CASES, ids=[f'{k}-S{s}' for k, s, _ in CASES])
+def test_closes_and_follows_the_zmp_law(bm, solved, case):
+    """J < 1e-8 and, along the stored synergy, the model's ZMP is within 1 mm of the law."""
+    syn, prog = solved[case]
+    assert syn.meta['solver']['J'] < 1e-8
+    # eq. 14 directly on the stored samples: the state at T/2 is the mirror of the one at 0
+    n_h = len(syn.t) // 2
+    y0 = np.array(syn.meta['Y0'])
+    assert abs(syn.phi[0, THETA] - y0[0]) < 1e-9 and abs(syn.phi[0, PSI] - y0[1]) < 1e-9
+    assert abs(syn.phi[n_h, THETA] + y0[0]) < 1e-9
+    err = _zmp_error(bm, syn)
+    assert err.max() < 1e-3, f'ZMP leaves the law by {err.max() * 1e3:.3f} mm'
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('case', CASES, ids=[f'{k}-S{s}' for k, s, _ in CASES])
+def test_motion_is_plausible(bm, solved, case):
+    """Psi and theta within +-25 deg, rates human-like, every program joint within range."""
+    syn, _ = solved[case]
+    for k in (PSI, THETA):
+        assert np.max(np.abs(syn.phi[:, k])) < math.radians(25)
+        assert np.max(np.abs(syn.dphi[:, k])) < 2.0
+    for k, name in enumerate(COORDS[:6]):
+        lo, hi = bm.range_of(name)
+        assert lo <= syn.phi[:, k].min() and syn.phi[:, k].max() <= hi, name
+    assert syn.meta['plausible'] and not syn.meta['implausible_because']
+
+
+@pytest.mark.slow
+def test_reintegration_reproduces_the_stored_synergy(bm, solved):
+    """Integrate eq. 1 again from the stored Y0 with another method: same psi, theta."""
+    syn, prog = solved[('level', 1.0, None)]
+    hs = HalfStep(bm, prog)
+    n_h = len(syn.t) // 2
+    th = syn.t[:n_h]
+    ys = []
+    for a, b in zip(hs.breaks[:-1], hs.breaks[1:]):
+        sel = (th >= a) & (th <= b)
+        y_start = ys[-1][1] if ys else np.array(syn.meta['Y0'])
+        sol = solve_ivp(hs.rhs, (a, b), y_start, method='Radau', rtol=1e-10, atol=1e-12,
+                        dense_output=True)
+        assert sol.success
+        ys.append((sol.sol(th[sel]).T, sol.y[:, -1]))
+    Y = np.vstack([y for y, _ in ys])[:n_h]
+    assert np.max(np.abs(Y[:, 0] - syn.phi[:n_h, THETA])) < 1e-6
+    assert np.max(np.abs(Y[:, 1] - syn.phi[:n_h, PSI])) < 1e-6
+    # and the end state is the mirror image of the start (eq. 14)
+    assert np.linalg.norm(np.array(syn.meta['Y0']) - ETA @ ys[-1][1]) < 1e-7
+
+
+@pytest.mark.slow
+def test_file_round_trip_and_series(solved, tmp_path):
+    """The stored Fourier series reproduces phi; a corrupt file is refused with a reason."""
+    syn, _ = solved[('level', 1.0, None)]
+    assert np.max(np.abs(syn.evaluate(syn.t) - syn.phi)) < 1e-4
+    assert np.max(np.abs(syn.evaluate(syn.t, 1)[:, :6] - syn.dphi[:, :6])) < 1e-6
+    assert syn.A.shape == (len(syn.t), 8, 10) and syn.B.shape == (2, 10, 10)
+    assert syn.loads.shape == (len(syn.t), 8) and np.all(np.isfinite(syn.loads))
+    bad = tmp_path / 'bad.npz'
+    bad.write_bytes(b'not a zip file')
+    with pytest.raises(ValueError, match='not a biped_control synergy'):
+        Synergy.load(bad)
+
+
+@pytest.mark.slow
+def test_fig7_case_largest_S_at_T_2s(bm):
+    """At T = 2 s a plausible periodic solution exists for some S; beyond the largest, none."""
+    S, syn, _, why = largest_plausible_S(bm, 2.0, lo=0.4, hi=1.2, tol=0.1)
+    assert syn.meta['solver']['J'] < 1e-8
+    assert 0.4 <= S <= 1.2
+    assert _zmp_error(bm, syn).max() < 1e-3
+    if S < 1.2:
+        assert why and 'no plausible periodic solution' in why
+
+
+def test_infeasible_request_gives_a_clear_error(bm):
+    """A step far too long for the legs fails with a SynthesisError that says why."""
+    with pytest.raises(SynthesisError, match='no plausible periodic solution'):
+        synthesize_gait(bm, 'level', 3.0, 1.0)
+
+
+def test_half_step_map_is_the_papers_residual(bm):
+    """The residual of eq. 15 is Y0 - eta Y^T for the half-step map (a short check)."""
+    prog = KinematicProgram(bm, load_gait('level'))
+    hs = HalfStep(bm, prog)
+    y0 = np.array([0.01, 0.02, 0.0, 0.0])
+    r = hs.residual(y0)
+    yT = hs.integrate(y0)
+    assert np.allclose(r, [y0[0] + yT[0], y0[1] - yT[1], y0[2] + yT[2], y0[3] - yT[3]])
+
+
+def test_synthesize_reports_iterations(bm):
+    """The solver report carries the paper's gradient and Newton iteration counts and J."""
+    prog = KinematicProgram(bm, load_gait('level'), S=0.8)
+    syn, rep = synthesize(bm, prog, samples_per_half=40)
+    assert rep.J < 1e-8 and rep.newton_iterations >= 1
+    assert syn.meta['solver']['gradient_iterations'] == rep.gradient_iterations
