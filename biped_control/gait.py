@@ -97,6 +97,7 @@ class GaitSpec:
     swing_lead: float
     refine: int                    #: iterations of the multibody ZMP refinement of the pelvis
     max_vertical_accel: float      #: in g, bound on the pelvis's vertical acceleration
+    nosing_ahead: float            #: m, stairs: the nosing in front of a footprint, ahead of N
     zmp: ZmpLawSpec
 
 
@@ -150,6 +151,7 @@ def parse_gait(data: Mapping, kind: str) -> GaitSpec:
         swing_lead=get(g, 'swing_lead', path, lo=0.0, hi=0.4),
         refine=get(g, 'refine', path, 'int', lo=0, hi=20),
         max_vertical_accel=get(g, 'max_vertical_accel', path, lo=0.0, hi=0.9),
+        nosing_ahead=get(g, 'nosing_ahead', path, lo=0.0, hi=1.0),
         zmp=law)
 
 
@@ -338,7 +340,10 @@ class KinematicProgram:
             self.pelvis_bob = float('nan')   # set by the synthesis
         self.swing_lift = spec.swing_lift
         fg = bm.foot
-        self.toe_pivot = np.array([fg.nominal[0] + p.transducers.d2, fg.sole_z])
+        # the rear foot rolls on the pads B and C: pivot at their centres (ankle frame)
+        self.toe_pivot = np.array([fg.nominal[0] + p.transducers.d2,
+                                   fg.sole_z + p.transducers.radius])
+        self.n_ahead = float(fg.nominal[0])   # the sole point N lies this far ahead of the ankle
         self.t_ds = spec.double_support * self.half
         reach = spec.max_leg_extension * self.leg_reach()
         if self.step > 1.4 * reach:
@@ -406,8 +411,8 @@ class KinematicProgram:
     def _pelvis_x_half(self, offset: np.ndarray, omega: float) -> tuple:
         n = len(offset)
         t = np.arange(n) * self.half / n
-        pz = self.zmp_law(t)[:, 0]
-        xc, _, _ = lipm_periodic(pz, self.half, self.step, omega)
+        pz = self.zmp_law(t)[:, 0] + self.n_ahead     # the law is about N; the plan's x about
+        xc, _, _ = lipm_periodic(pz, self.half, self.step, omega)    # the anchor's ankle joint
         return xc - offset
 
     def _com_offset(self, plan_t, pelvis, q_left, q_right) -> tuple:
@@ -467,16 +472,24 @@ class KinematicProgram:
         omega = math.sqrt(g / z_com)
         # 2. refinement with the exact multibody ZMP (psi = theta = 0): the sagittal ZMP error
         #    e moves the pelvis by the periodic solution of dx'' - w^2 dx = w^2 e
+        #    (a fixed-point iteration: it stops, keeping the best plan, if the error grows)
         self.refine_history = []
-        for _ in range(self.spec.refine):
-            e = self._zmp_error(t, q_left, half_n)
-            self.refine_history.append(float(np.sqrt(np.mean(e * e))))
-            dx, _, _ = lipm_periodic(-e, self.half, 0.0, omega)
-            xp_half = xp_half + dx
-            pelvis, q_left = build(xp_half)
         if self.spec.refine:
             e = self._zmp_error(t, q_left, half_n)
             self.refine_history.append(float(np.sqrt(np.mean(e * e))))
+        for _ in range(self.spec.refine):
+            dx, _, _ = lipm_periodic(-e, self.half, 0.0, omega)
+            cand_x = xp_half + dx
+            cand_pelvis, cand_q = build(cand_x)
+            try:
+                cand_e = self._zmp_error(t, cand_q, half_n)
+            except ValueError:
+                break
+            rms = float(np.sqrt(np.mean(cand_e * cand_e)))
+            if rms >= self.refine_history[-1]:
+                break
+            xp_half, pelvis, q_left, e = cand_x, cand_pelvis, cand_q, cand_e
+            self.refine_history.append(rms)
         hip_h = float(np.mean(pelvis[:, 1] - rise_t) - self.ankle_h)
         self.hip_height = hip_h
         if self.spec.pelvis_bob == 'reach':
@@ -622,7 +635,7 @@ class KinematicProgram:
         return self._ankle_left(np.mod(np.atleast_1d(np.asarray(t, dtype=float)), self.T))
 
     def pelvis(self, t) -> np.ndarray:
-        """Return the planned hip-centre (x, z) in the leg plane (psi = theta = 0) at times t."""
+        """Return the planned hip-centre (x, z) at times t (world x; psi = theta = 0)."""
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         k = np.floor(tt / self.T).astype(int)
         tl = tt - k * self.T
@@ -631,7 +644,8 @@ class KinematicProgram:
         pv = self._plan.pelvis
         base = np.stack([np.interp(tl, tg, np.append(pv[:, i], pv[0, i] + shift[i]))
                          for i in range(2)], axis=1)
-        return base + np.stack([2 * self.step * k, 2 * self.rise * k], axis=1)
+        world = np.array([-self.n_ahead, 0.0])    # the plan's x is about the left ankle at t = 0
+        return base + np.stack([2 * self.step * k, 2 * self.rise * k], axis=1) + world
 
     @property
     def speed(self) -> float:

@@ -70,8 +70,7 @@ class SolverOptions:
     j_star: float = 0.2          #: switch from the gradient method to the local one below J*
     j_tol: float = 1e-10         #: stop when J < j_tol
     max_gradient: int = 30       #: iterations of eq. 5 at most, then eq. 9 regardless
-    max_newton: int = 30         #: iterations of eq. 9
-    eps_gradient: float = 0.05   #: initial step of eq. 5 (halved on failure, grown on success)
+    max_newton: int = 40         #: iterations of eq. 9
     fd_step: float = 1e-6        #: finite-difference step for dY^T/dY^0
     rtol: float = 1e-10
     atol: float = 1e-12
@@ -179,6 +178,13 @@ class HalfStep:
 def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
     """Solve eq. 4 (J = 0) by the gradient method (eq. 5) then the local method (eqs. 8-9).
 
+    The sensitivity matrix dY^T/dY^0 of eq. 7 is computed by forward differences (four
+    half-step integrations) at each gradient iterate; the local method starts from the last one
+    and keeps it current by Broyden's secant update along its own steps (a fresh difference
+    matrix is computed only when a step fails to reduce J), so that each local iteration costs
+    one integration.  Eq. 5's step length is adapted: the step that would zero J if J were
+    linear along -grad J, halved until J decreases.
+
     Returns (Y^0, SolveReport).  Raises SynthesisError when no solution is reached.
     """
     o = hs.opts
@@ -186,19 +192,26 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
     count0 = hs.count
     y = np.zeros(4) if y0 is None else np.asarray(y0, dtype=float).copy()
     hist = []
+    flip = np.array([1.0, -1.0, 1.0, -1.0])
 
     def evaluate(yy):
-        yT = hs.integrate(yy)
+        try:
+            yT = hs.integrate(yy)
+        except SynthesisError:
+            return None, None, math.inf
         r = yy - ETA @ yT
         return r, yT, float(np.linalg.norm(r))
 
-    try:
-        r, yT, J = evaluate(y)
-    except SynthesisError as exc:
-        raise SynthesisError(f'no half step from the initial state: {exc}') from None
+    r, yT, J = evaluate(y)
+    if r is None:
+        try:
+            hs.integrate(y)
+        except SynthesisError as exc:
+            raise SynthesisError(f'no half step from the initial state: {exc}') from None
     hist.append(('start', J))
-    eps = o.eps_gradient
     ng = nn = 0
+    D = None
+    eps = 1.0
     # eq. 5: the gradient method with grad J of eq. 16 (= D_r^T r / J, D_r = dr/dY^0)
     while J >= o.j_star and ng < o.max_gradient:
         D, _ = hs.sensitivity(y, yT)
@@ -206,14 +219,12 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
         grad = Dr.T @ r / J
         ng += 1
         while True:
-            cand = y - eps * J * grad / max(np.dot(grad, grad), 1e-300)
-            try:
-                rc, yTc, Jc = evaluate(cand)
-            except SynthesisError:
-                Jc = math.inf
+            step = -eps * J * grad / max(float(np.dot(grad, grad)), 1e-300)
+            rc, yTc, Jc = evaluate(y + step)
             if Jc < J:
-                y, r, yT, J = cand, rc, yTc, Jc
-                eps = min(1.0, eps * 1.5)
+                D = D + np.outer(yTc - yT - D @ step, step) / float(np.dot(step, step))
+                y, r, yT, J = y + step, rc, yTc, Jc
+                eps = min(1.0, 2.0 * eps)
                 break
             eps *= 0.5
             if eps < 1e-8:
@@ -222,11 +233,13 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
     # Past max_gradient the damped local method takes over anyway: eq. 9 with eps chosen so
     # that J decreases monotonically (the paper: "if J is changing strictly monotonously, the
     # method can be used also when the phase coordinate differs considerably").
-    # eqs. 8, 9, 17, 18: the local method, phi = A^-1 q with A = dr/dY^0 up to row signs
-    while J >= o.j_tol and nn < o.max_newton:
+    # eqs. 8, 9, 17, 18: the local method, phi = A^-1 q
+    fresh = False
+    if D is None:
         D, _ = hs.sensitivity(y, yT)
-        Amat = D.copy()             # eq. 18: A_ij = dY_i^T/dY_j^0 + eta_ii delta_ij ...
-        Amat[np.diag_indices(4)] += np.array([1.0, -1.0, 1.0, -1.0])
+        fresh = True
+    while J >= o.j_tol and nn < o.max_newton:
+        Amat = D + np.diag(flip)      # eq. 18: A = dY^T/dY^0 + diag(1, -1, 1, -1)
         q = np.array([-yT[0] - y[0], y[1] - yT[1], -yT[2] - y[2], y[3] - yT[3]])   # eq. 17
         try:
             phi = np.linalg.solve(Amat, q)
@@ -234,18 +247,21 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
             raise SynthesisError('the sensitivity matrix A of eq. 18 is singular') from None
         nn += 1
         lam = 1.0                   # eq. 9: eps chosen small enough for J to decrease
-        while True:
-            cand = y + lam * phi
-            try:
-                rc, yTc, Jc = evaluate(cand)
-            except SynthesisError:
-                Jc = math.inf
+        while lam >= 1.0 / 16:
+            step = lam * phi
+            rc, yTc, Jc = evaluate(y + step)
             if Jc < J:
-                y, r, yT, J = cand, rc, yTc, Jc
                 break
             lam *= 0.5
-            if lam < 1e-6:
-                raise SynthesisError(f'the local method stalls at J = {J:.3g}')
+        if Jc < J:
+            D = D + np.outer(yTc - yT - D @ step, step) / float(np.dot(step, step))
+            y, r, yT, J = y + step, rc, yTc, Jc
+            fresh = False
+        elif not fresh:             # the secant matrix has gone stale: difference it anew
+            D, _ = hs.sensitivity(y, yT)
+            fresh = True
+        else:
+            raise SynthesisError(f'the local method stalls at J = {J:.3g}')
         hist.append(('newton', J))
     if J >= o.j_tol and J > 1e-8:
         raise SynthesisError(f'the local method did not converge (J = {J:.3g})')

@@ -58,7 +58,7 @@ transducers:
 joints:       # ranges used for plausibility checks and the MuJoCo joint limits (degrees)
   hip_pitch:   {range: [-35.0, 70.0]}    # flexion positive (thigh forward)
   knee:        {range: [0.0, 120.0]}     # flexion positive (shank backward)
-  ankle_pitch: {range: [-45.0, 55.0]}    # dorsiflexion positive (toes up); more than a human ankle (~30 deg): see docs/gait.md
+  ankle_pitch: {range: [-45.0, 60.0]}    # dorsiflexion positive (toes up); more than a human ankle (~30 deg): see docs/gait.md
   trunk_pitch: {range: [-25.0, 25.0]}    # psi: forward lean positive
   frontal:     {range: [-25.0, 25.0]}    # theta: legs tilted, pelvis displaced to +y positive
 

@@ -26,6 +26,8 @@ defaults: &defaults
   swing_lead: 0.0            # (0..0.4) fraction of the swing spent lifting before moving forward
   refine: 2                  # iterations correcting the pelvis plan with the exact multibody ZMP
   max_vertical_accel: 0.3    # g; the pelvis bob is flattened (and lowered) to respect it
+  nosing_ahead: 0.18         # m, stairs: the stair edge in front of a footprint lies this far
+                             # ahead of its sole point N (toe 3 cm short of the riser)
   zmp:
     t_ab: 0.40               # (T/2) support passes from heel to whole foot (Fig. 5)
     t_bc: 0.75               # (T/2) support passes from whole foot to toes; 0 < t_ab < t_bc < 1
@@ -45,7 +47,7 @@ gaits:
     rise: 0.15
     double_support: 0.3
     pelvis_bob: reach
-    swing_lift: 0.06
+    swing_lift: 0.08
     swing_lead: 0.25
   downstairs:
     <<: *defaults
@@ -56,3 +58,4 @@ gaits:
     pelvis_bob: reach
     swing_lift: 0.04
     swing_lead: 0.2
+    nosing_ahead: 0.15       # descending, the toes reach the stair edge
