@@ -260,6 +260,9 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
         elif not fresh:             # the secant matrix has gone stale: difference it anew
             D, _ = hs.sensitivity(y, yT)
             fresh = True
+        elif J < 1e-10:             # at the accuracy floor of the integration: converged
+            hist.append(('newton-floor', J))
+            break
         else:
             raise SynthesisError(f'the local method stalls at J = {J:.3g}')
         hist.append(('newton', J))

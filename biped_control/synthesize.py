@@ -153,7 +153,7 @@ def st_map(bm: BipedModel, S_values, T_values, gait: str = 'level',
 def _range(text: str) -> list:
     try:
         a, b, n = text.split(':')
-        return [float(x) for x in np.linspace(float(a), float(b), int(n))]
+        return [round(float(x), 6) for x in np.linspace(float(a), float(b), int(n))]
     except ValueError:
         raise argparse.ArgumentTypeError(f'expected LO:HI:N, got {text!r}') from None
 
@@ -175,8 +175,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--fig7', action='store_true',
                    help="also solve Fig. 7's case: T = 2 s with the largest plausible S")
     p.add_argument('--map', action='store_true', help='also compute the (S, T) map (Fig. 10)')
-    p.add_argument('--map-S', type=_range, default=_range('0.6:1.4:5'), metavar='LO:HI:N')
-    p.add_argument('--map-T', type=_range, default=_range('0.8:2.0:4'), metavar='LO:HI:N')
+    p.add_argument('--map-S', type=_range, default=_range('0.6:1.8:7'), metavar='LO:HI:N',
+                   help='S values of the map (default 0.6:1.8:7)')
+    p.add_argument('--map-T', type=_range, default=_range('0.6:2.0:5'), metavar='LO:HI:N',
+                   help='T values of the map in s (default 0.6:2.0:5)')
     p.add_argument('--no-plots', action='store_true', help='write no PNG files')
     p.add_argument('-q', '--quiet', action='store_true', help='print only errors')
     return p
