@@ -23,6 +23,7 @@ J are recorded in one run.  Usage:
 
 import argparse
 import json
+import math
 from pathlib import Path
 import platform
 import sys
@@ -49,12 +50,12 @@ class RecordingHalfStep(HalfStep):
         self.t0 = time.perf_counter()
         self.trace = []
 
-    def integrate(self, y0, dense=False):
-        """Integrate and record the residual norm J of this state."""
-        out = super().integrate(y0, dense)
+    def integrate(self, y0, dense=False, rtol=None):
+        """Integrate and record the residual norm J of this state (and the tolerance used)."""
+        out = super().integrate(y0, dense, rtol)
         yT = out[0] if dense else out
-        self.trace.append((time.perf_counter() - self.t0,
-                           float(np.linalg.norm(np.asarray(y0) - ETA @ yT))))
+        J = float(np.linalg.norm(np.asarray(y0) - ETA @ yT)) if rtol is None else math.inf
+        self.trace.append((time.perf_counter() - self.t0, J))  # loose runs never count as J
         return out
 
 

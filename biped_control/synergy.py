@@ -71,7 +71,8 @@ class SolverOptions:
     j_tol: float = 1e-10         #: stop when J < j_tol
     max_gradient: int = 30       #: iterations of eq. 5 at most, then eq. 9 regardless
     max_newton: int = 40         #: iterations of eq. 9
-    fd_step: float = 1e-6        #: finite-difference step for dY^T/dY^0
+    fd_step: float = 1e-5        #: finite-difference step for dY^T/dY^0
+    fd_rtol: float = 1e-7        #: integrator tolerance of the difference runs
     rtol: float = 1e-10
     atol: float = 1e-12
     y_limit: float = 1.2         #: |theta|, |psi| beyond this (rad) abort a half step as diverged
@@ -134,9 +135,11 @@ class HalfStep:
         a = self.accelerations(t, y)
         return np.array([y[2], y[3], a[0], a[1]])
 
-    def integrate(self, y0: np.ndarray, dense: bool = False):
+    def integrate(self, y0: np.ndarray, dense: bool = False, rtol: float | None = None):
         """Integrate over the half step; return Y^T (and the solutions per piece if dense)."""
         self.count += 1
+        rtol = self.opts.rtol if rtol is None else rtol
+        atol = self.opts.atol * rtol / self.opts.rtol
         y = np.asarray(y0, dtype=float)
         sols = []
         lim = self.opts.y_limit
@@ -146,8 +149,8 @@ class HalfStep:
         diverged.terminal = True
 
         for a, b in zip(self.breaks[:-1], self.breaks[1:]):
-            sol = solve_ivp(self.rhs, (a, b), y, method='DOP853', rtol=self.opts.rtol,
-                            atol=self.opts.atol, dense_output=dense, events=diverged)
+            sol = solve_ivp(self.rhs, (a, b), y, method='DOP853', rtol=rtol, atol=atol,
+                            dense_output=dense, events=diverged)
             if sol.status == 1:
                 raise SynthesisError(
                     f'the upper body diverges during the half step (|theta| or |psi| reached '
@@ -163,15 +166,22 @@ class HalfStep:
         return np.asarray(y0) - ETA @ self.integrate(y0)
 
     def sensitivity(self, y0: np.ndarray, yT: np.ndarray | None = None) -> tuple:
-        """Return (dY^T/dY^0 by forward differences, Y^T)."""
+        """Return (dY^T/dY^0 by forward differences, Y^T).
+
+        The five runs of the difference quotient (base and four perturbed states) use the
+        looser tolerance ``fd_rtol``: the matrix only steers the iteration (eqs. 5, 8), its
+        error of about 1e-3 does not limit the accuracy of the solution, which is set by the
+        residual evaluated at ``rtol``.
+        """
         if yT is None:
             yT = self.integrate(y0)
-        h = self.opts.fd_step
+        h, tol = self.opts.fd_step, self.opts.fd_rtol
+        base = self.integrate(y0, rtol=tol)
         D = np.zeros((4, 4))
         for j in range(4):
             e = np.zeros(4)
             e[j] = h
-            D[:, j] = (self.integrate(y0 + e) - yT) / h
+            D[:, j] = (self.integrate(y0 + e, rtol=tol) - base) / h
         return D, yT
 
 

@@ -130,12 +130,14 @@ def test_file_round_trip_and_series(solved, tmp_path):
 @pytest.mark.slow
 def test_fig7_case_largest_S_at_T_2s(bm):
     """At T = 2 s a plausible periodic solution exists for some S; beyond the largest, none."""
-    S, syn, _, why = largest_plausible_S(bm, 2.0, lo=0.4, hi=1.2, tol=0.1)
+    S, syn, _, why = largest_plausible_S(bm, 2.0, lo=0.4, hi=1.8, tol=0.1)
     assert syn.meta['solver']['J'] < 1e-8
-    assert 0.4 <= S <= 1.2
+    assert 0.4 <= S < 1.8, 'S = 1.8 (a 0.9 m step) should be beyond the legs at T = 2 s'
     assert _zmp_error(bm, syn).max() < 1e-3
-    if S < 1.2:
-        assert why and 'no plausible periodic solution' in why
+    assert why and 'no plausible periodic solution' in why
+    # the next S past the bisection's bracket really has none
+    with pytest.raises(SynthesisError):
+        synthesize_gait(bm, 'level', min(S + 0.1, 1.8), 2.0)
 
 
 def test_infeasible_request_gives_a_clear_error(bm):
