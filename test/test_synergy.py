@@ -100,7 +100,7 @@ def test_reintegration_reproduces_the_stored_synergy(bm, solved):
     th = syn.t[:n_h]
     ys = []
     for a, b in zip(hs.breaks[:-1], hs.breaks[1:]):
-        sel = (th >= a) & (th <= b)
+        sel = (th >= a) & (th < b)
         y_start = ys[-1][1] if ys else np.array(syn.meta['Y0'])
         sol = solve_ivp(hs.rhs, (a, b), y_start, method='Radau', rtol=1e-10, atol=1e-12,
                         dense_output=True)
