@@ -232,13 +232,24 @@ class ZmpLaw:
         x = min(max((u - (at - b / 2)) / b, 0.0), 1.0)
         return x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3)
 
+    def anchor_share(self, t: float) -> float:
+        """Return the share of the ground reaction on the anchor foot at time t of the half step.
+
+        During the double support it is the fraction sigma by which the ZMP has moved from the
+        rear foot to the anchor (the same law as the ZMP's transfer); 1 in single support.
+        """
+        u = t / self.half
+        if u >= self.ds:
+            return 1.0
+        x = min(max(u / self.ds, 0.0), 1.0)
+        return x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3) if self.z.blend > 0 else x
+
     def point(self, t: float) -> tuple:
         """Return the ZMP (x, y, z) at one time t of the half step (fast scalar path)."""
         z = self.z
         u = t / self.half
         if u < self.ds:
-            x = min(max(u / self.ds, 0.0), 1.0)
-            sig = x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3) if z.blend > 0 else x
+            sig = self.anchor_share(t)
             return ((z.toe - self.step) + sig * (z.heel - z.toe + self.step),
                     (-self.width - z.lateral) + sig * (self.width + 2 * z.lateral),
                     -self.rise + sig * self.rise)

@@ -49,9 +49,9 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .gait import KinematicProgram, smoothstep
+from .gait import KinematicProgram
 from .model import BipedModel, COORDS
-from .zmp import ZmpDynamics
+from .zmp import EXTERNAL_ANGLES, ZmpDynamics
 
 ETA = np.diag([-1.0, 1.0, -1.0, 1.0])
 FORMAT_VERSION = 1
@@ -371,14 +371,14 @@ class Synergy:
         raise ValueError('nu must be 0, 1 or 2')
 
 
-def _fourier(t: np.ndarray, x: np.ndarray, T: float, K: int) -> tuple:
-    """Fit a periodic series of K harmonics to uniform samples x(t) over [0, T)."""
-    n = len(t)
+def _fourier(x: np.ndarray, K: int) -> tuple:
+    """Fit a periodic series of K harmonics to uniform samples x over one period."""
+    n = len(x)
     c = np.fft.rfft(x, axis=0)[:K + 1] / n
     return c[0].real, 2 * c[1:].real, -2 * c[1:].imag
 
 
-def plausibility(syn: Synergy, bm: BipedModel, prog: KinematicProgram) -> list:
+def plausibility(syn: Synergy, bm: BipedModel) -> list:
     """Return the list of violated plausibility conditions (empty when plausible)."""
     bad = []
     lim = PLAUSIBLE['upper_body_angle']
@@ -396,8 +396,6 @@ def plausibility(syn: Synergy, bm: BipedModel, prog: KinematicProgram) -> list:
         if syn.phi[:, k].min() < lo or syn.phi[:, k].max() > hi:
             bad.append(f'{name} leaves its range [{math.degrees(lo):.0f}, '
                        f'{math.degrees(hi):.0f}] deg')
-    if np.any(syn.loads is None):
-        pass
     return bad
 
 
@@ -439,26 +437,17 @@ def synthesize(bm: BipedModel, prog: KinematicProgram, opts: SolverOptions | Non
     alpha = np.ones(n)
     loads = np.zeros((n, 8))
     A = np.zeros((n, 8, 10))
-    ds = prog.spec.double_support
     for i in range(n):
         side = 'lr'[anchor[i]]
         zd.place(phi[i], dphi[i], ddphi[i], side, anchor_pos[i])
         zmp_model[i] = zd.zmp_point(zmp[i, 2])
-        u = (t[i] - anchor[i] * half) / half
-        if u < ds:     # double support: the anchor takes over as the ZMP moves onto it
-            x = u / ds
-            sig = float(smoothstep(x)) if prog.spec.zmp.blend > 0 else x
-            alpha[i] = min(max(sig, 0.0), 1.0)
+        alpha[i] = prog.zmp_law.anchor_share(t[i] - anchor[i] * half)
         loads[i] = zd.joint_loads(phi[i], dphi[i], ddphi[i], side, anchor_pos[i], alpha[i])
         A[i], _ = zd.sensitivity(phi[i], dphi[i], side, anchor_pos[i])
     B = np.stack([zd.external_matrix('l'), zd.external_matrix('r')])
-    beta = np.zeros((n, 10))
-    dbeta = np.zeros((n, 10))
-    ddbeta = np.zeros((n, 10))
-    for i in range(n):
-        Bi = B[anchor[i]][:, :8]          # xi_s = xi_f = 0 on the nominal synergy
-        beta[i], dbeta[i], ddbeta[i] = Bi @ phi[i], Bi @ dphi[i], Bi @ ddphi[i]
-    a0, a, b = _fourier(t, phi, T, harmonics)
+    Bn = B[anchor][:, :, :8]              # xi_s = xi_f = 0 on the nominal synergy
+    beta, dbeta, ddbeta = (np.einsum('nij,nj->ni', Bn, x) for x in (phi, dphi, ddphi))
+    a0, a, b = _fourier(phi, harmonics)
     err = np.linalg.norm(zmp_model[:, :2] - zmp[:, :2], axis=1)
     meta = {
         'format_version': FORMAT_VERSION, 'gait': prog.spec.kind, 'S': prog.S, 'T': prog.T,
@@ -471,11 +460,10 @@ def synthesize(bm: BipedModel, prog: KinematicProgram, opts: SolverOptions | Non
         'hip_height': prog.hip_height, 'com_height': prog.com_height,
         'pelvis_bob': prog.pelvis_bob,
     }
-    from .zmp import EXTERNAL_ANGLES
     meta['external_angles'] = list(EXTERNAL_ANGLES)
     syn = Synergy(meta, t, phi, dphi, ddphi, beta, dbeta, ddbeta, zmp, zmp_model, anchor,
                   anchor_pos, alpha, loads, A, B, a0, a, b)
-    bad = plausibility(syn, bm, prog)
+    bad = plausibility(syn, bm)
     meta['plausible'] = not bad
     meta['implausible_because'] = bad
     return syn, rep
