@@ -23,6 +23,7 @@ package_name = 'biped_control'
 # Console entry points: `ros2 run biped_control <name>` runs lib/biped_control/<name>.
 ENTRY_POINTS = [
     'synthesize_gait = biped_control.synthesize:main',
+    'function_generator = biped_control.nodes.function_generator:main',
 ]
 
 setup(

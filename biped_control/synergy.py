@@ -355,20 +355,24 @@ class Synergy:
         return cls(meta=meta, **arrays)
 
     def evaluate(self, t, nu: int = 0, index=slice(None)) -> np.ndarray:
-        """Return phi (or its nu-th derivative, nu <= 2) at times t from the Fourier series."""
+        """Return phi (or its nu-th derivative, nu <= 2) at times t from the Fourier series.
+
+        ``index`` selects coordinates (an int gives one coordinate: shape of t).
+        """
+        if nu not in (0, 1, 2):
+            raise ValueError('nu must be 0, 1 or 2')
         tt = np.asarray(t, dtype=float)
         K = self.series_a.shape[0]
         w = 2 * np.pi / self.period * np.arange(1, K + 1)
         ph = np.multiply.outer(tt, w)
         cs, sn = np.cos(ph), np.sin(ph)
         a, b = self.series_a[:, index], self.series_b[:, index]
+        wk = (w ** nu)[:, None] if a.ndim == 2 else w ** nu
         if nu == 0:
             return self.series_a0[index] + cs @ a + sn @ b
         if nu == 1:
-            return sn @ (-w[:, None] * a) + cs @ (w[:, None] * b)
-        if nu == 2:
-            return -(cs @ (w[:, None] ** 2 * a) + sn @ (w[:, None] ** 2 * b))
-        raise ValueError('nu must be 0, 1 or 2')
+            return -(sn @ (wk * a)) + cs @ (wk * b)
+        return -(cs @ (wk * a) + sn @ (wk * b))
 
 
 def _fourier(x: np.ndarray, K: int) -> tuple:

@@ -1,0 +1,116 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""function_generator in a real rclpy graph: its program equals the synergy's on sim time."""
+
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory
+
+from biped_control.gait import KinematicProgram, load_gait
+from biped_control.model import BipedModel, COORDS
+from biped_control.nodes.common import QOS_PROGRAM
+from biped_control.nodes.function_generator import FunctionGenerator
+from biped_control.synergy import synthesize
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope='module')
+def synergy_file(tmp_path_factory) -> Path:
+    """Synthesize a coarse level synergy once for the module."""
+    bm = BipedModel()
+    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level')), samples_per_half=60)
+    path = tmp_path_factory.mktemp('fg') / 'level.npz'
+    syn.save(path)
+    return path
+
+
+def _spin_until(ex, cond, timeout=10.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not cond():
+        ex.spin_once(timeout_sec=0.02)
+    return cond()
+
+
+@pytest.mark.parametrize('joint', ['l_knee', 'r_hip_pitch', 'trunk_pitch'])
+def test_program_matches_the_synergy_on_sim_time(rclpy_context, synergy_file, joint):
+    """With /clock at t = 1.3 s and t0 = 0.5 s the window is the synergy at t - t0."""
+    from biped_control.synergy import Synergy
+    syn = Synergy.load(synergy_file)
+    fg = FunctionGenerator(context=rclpy_context, parameter_overrides=[
+        Parameter('synergy_file', value=str(synergy_file)), Parameter('joint', value=joint),
+        Parameter('t0', value=0.5), Parameter('use_sim_time', value=True)])
+    probe = fg.__class__.__mro__[2]('probe', context=rclpy_context)   # a plain rclpy Node
+    clock = probe.create_publisher(Clock, '/clock', 10)
+    got = []
+    probe.create_subscription(JointTrajectory, f'program/{joint}', got.append, QOS_PROGRAM)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(fg)
+    ex.add_node(probe)
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = 1, 300_000_000
+    assert _spin_until(ex, lambda: (clock.publish(msg) or True) and fg.get_clock().now()
+                       .nanoseconds == 1_300_000_000)
+    assert _spin_until(ex, lambda: any(m.header.stamp.sec == 1 for m in got))
+    m = [m for m in got if m.header.stamp.sec == 1][-1]
+    assert m.joint_names == [joint] and len(m.points) == fg.p['points']
+    t = np.array([1.3 + p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
+                  for p in m.points]) - 0.5
+    k = COORDS.index(joint)
+    np.testing.assert_allclose([p.positions[0] for p in m.points], syn.evaluate(t, 0, k),
+                               atol=1e-12)
+    np.testing.assert_allclose([p.velocities[0] for p in m.points], syn.evaluate(t, 1, k),
+                               atol=1e-9)
+    np.testing.assert_allclose([p.accelerations[0] for p in m.points], syn.evaluate(t, 2, k),
+                               atol=1e-6)
+    fg.destroy_node()
+    probe.destroy_node()
+
+
+def test_bad_parameters_are_refused(rclpy_context, synergy_file):
+    """An unknown joint or a window shorter than the period fails with a clear message."""
+    with pytest.raises(ValueError, match='joint must be one of'):
+        FunctionGenerator(context=rclpy_context, parameter_overrides=[
+            Parameter('synergy_file', value=str(synergy_file)),
+            Parameter('joint', value='l_elbow')])
+    with pytest.raises(ValueError, match='window must be >= publish_period'):
+        FunctionGenerator(context=rclpy_context, parameter_overrides=[
+            Parameter('synergy_file', value=str(synergy_file)),
+            Parameter('window', value=0.01), Parameter('publish_period', value=0.05)])
+    fg = FunctionGenerator(context=rclpy_context, parameter_overrides=[
+        Parameter('synergy_file', value=str(synergy_file))])
+    res = fg.set_parameters([Parameter('window', value=-1.0)])
+    assert not res[0].successful and fg.p['window'] == 0.2
+    res = fg.set_parameters([Parameter('t0', value=2.0)])
+    assert res[0].successful and fg.p['t0'] == 2.0
+    fg.destroy_node()
+
+
+def test_executable_exits_2_with_a_clear_message(tmp_path):
+    """A missing synergy file ends the process with status 2 and one line, no traceback."""
+    r = subprocess.run([sys.executable, '-m', 'biped_control.nodes.function_generator',
+                        '--ros-args', '-p', f'synergy_file:={tmp_path / "missing.npz"}'],
+                       capture_output=True, text=True, timeout=60, env=dict(os.environ))
+    assert r.returncode == 2, r.stderr
+    assert 'not a biped_control synergy file' in r.stderr and 'Traceback' not in r.stderr
