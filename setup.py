@@ -24,6 +24,8 @@ package_name = 'biped_control'
 ENTRY_POINTS = [
     'synthesize_gait = biped_control.synthesize:main',
     'function_generator = biped_control.nodes.function_generator:main',
+    'load_feedforward = biped_control.nodes.load_feedforward:main',
+    'joint_servo = biped_control.nodes.joint_servo:main',
 ]
 
 setup(

@@ -1,0 +1,187 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""joint_servo: one pneumatic phi_j-servo of Fig. 18 (biped_control.servo.PneumaticServo).
+
+Input: the position command u = phi_j(t) + K_j(t) — the function generator's program plus the
+equivalent input of the load feedforward — and the compensating moment dM_j of the
+compensator (eq. 30); output: the joint torque.  One instance per drive: the six leg joints
+and, as further instances of the same executable, the trunk (psi) and frontal (theta) drives.
+
+Each joint state message is one control tick: the servo evaluates the program windows at the
+message's stamp, steps its valve-and-lag model over the time since the last tick and publishes
+the torque stamped with the same time (so that a lock-step plant can match it to the tick).
+Bad messages (NaN or inf, wrong lengths, unknown joint names, windows that do not cover the
+tick) are rejected, counted and logged; the servo keeps its last good data.
+
+Topics: subscribes ``joint_states`` (sensor_msgs/JointState), ``program/<joint>`` and
+``feedforward`` (trajectory_msgs/JointTrajectory), ``compensation`` (sensor_msgs/JointState,
+effort = dM per drive); publishes ``joint_commands`` (sensor_msgs/JointState, name = [joint],
+effort = [torque]).
+"""
+
+from __future__ import annotations
+
+import math
+
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from ..model import COORDS
+from ..program import drive_servo_params, ProgramWindow
+from ..servo import PneumaticServo, ServoParams
+from ..synergy import Synergy
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
+from .load_feedforward import SERVO_PARAMS
+
+PARAMS = (
+    ParameterSpec('synergy_file', '', 'synergy.npz (for the reflected inertia of the drive)',
+                  read_only=True),
+    ParameterSpec('joint', 'l_knee', 'the drive this servo positions', read_only=True,
+                  choices=COORDS),
+    ParameterSpec('control_period', 0.002, 'nominal tick (s), used for the first tick',
+                  lo=1e-4, hi=0.1),
+    ParameterSpec('use_feedforward', True, 'superimpose K_j(t) on phi_j(t)'),
+    ParameterSpec('use_compensation', True, 'add the compensating moment dM_j'),
+) + SERVO_PARAMS
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _window(msg: JointTrajectory, column: int) -> ProgramWindow:
+    t0 = _stamp(msg)
+    times = [t0 + p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points]
+    q = [p.positions[column] for p in msg.points]
+    dq = [p.velocities[column] for p in msg.points]
+    return ProgramWindow(times, q, dq)
+
+
+class JointServo(BipedNode):
+    """Track u = phi_j + K_j with a reasonable-gain pneumatic servo; publish the torque."""
+
+    def __init__(self, **kwargs):
+        """Declare the parameters, build the servo model, subscribe and publish."""
+        super().__init__('joint_servo', PARAMS, **kwargs)
+        if not self.p['synergy_file']:
+            raise ValueError('parameter synergy_file is required')
+        syn = Synergy.load(self.p['synergy_file'])
+        self.joint = self.p['joint']
+        k = COORDS.index(self.joint)
+        bank = drive_servo_params(syn, self.p['bandwidth_hz'], self.p['zeta'], self.p['tau_a'],
+                                  self.p['tau_max'])
+        self.params = ServoParams(kp=float(bank.kp[k]), kd=float(bank.kd[k]),
+                                  tau_a=self.p['tau_a'], tau_max=self.p['tau_max'])
+        self.servo = PneumaticServo(self.params)
+        self.k = k
+        self.program = None
+        self.feedforward = None
+        self.dM = 0.0
+        self.t_prev = None
+        self.ticks = 0
+        self.counters.update(program_missing=0, feedforward_missing=0)
+        self.cmd = self.create_publisher(JointState, 'joint_commands', QOS_CONTROL)
+        self.create_subscription(JointTrajectory, f'program/{self.joint}', self.on_program,
+                                 QOS_PROGRAM)
+        self.create_subscription(JointTrajectory, 'feedforward', self.on_feedforward,
+                                 QOS_PROGRAM)
+        self.create_subscription(JointState, 'compensation', self.on_compensation, QOS_CONTROL)
+        self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
+        self.create_timer(1.0, lambda: self.publish_diagnostics(
+            values={'ticks': self.ticks, 'torque': float(self.servo.torque)}))
+
+    def _check_points(self, msg: JointTrajectory, n: int) -> str | None:
+        if len(msg.points) < 2:
+            return 'fewer than two points'
+        for p in msg.points:
+            if len(p.positions) != n or len(p.velocities) != n:
+                return f'a point has {len(p.positions)} positions / {len(p.velocities)} ' \
+                       f'velocities, expected {n}'
+        return None
+
+    def on_program(self, msg: JointTrajectory) -> None:
+        """Keep the function generator's newest window."""
+        if list(msg.joint_names) != [self.joint]:
+            return self.reject(f'program for {list(msg.joint_names)}, not [{self.joint}]')
+        why = self._check_points(msg, 1)
+        try:
+            self.program = _window(msg, 0) if why is None else self.program
+        except ValueError as exc:
+            why = str(exc)
+        if why:
+            self.reject(f'program: {why}')
+
+    def on_feedforward(self, msg: JointTrajectory) -> None:
+        """Keep the load feedforward's newest window (this drive's column)."""
+        names = list(msg.joint_names)
+        if self.joint not in names:
+            return self.reject(f'feedforward without {self.joint}')
+        why = self._check_points(msg, len(names))
+        try:
+            self.feedforward = _window(msg, names.index(self.joint)) if why is None \
+                else self.feedforward
+        except ValueError as exc:
+            why = str(exc)
+        if why:
+            self.reject(f'feedforward: {why}')
+
+    def on_compensation(self, msg: JointState) -> None:
+        """Keep the newest compensating moment of this drive."""
+        names = list(msg.name)
+        if len(msg.effort) != len(names) or self.joint not in names:
+            return self.reject('compensation: names and efforts do not match this drive')
+        v = msg.effort[names.index(self.joint)]
+        if not math.isfinite(v):
+            return self.reject('compensation: NaN or inf')
+        self.dM = v
+
+    def on_state(self, msg: JointState) -> None:
+        """One control tick: compute and publish the torque for the measured state."""
+        names = list(msg.name)
+        if self.joint not in names or len(msg.position) != len(names) \
+                or len(msg.velocity) != len(names):
+            return self.reject('joint_states: names, positions and velocities do not match')
+        i = names.index(self.joint)
+        phi, dphi = msg.position[i], msg.velocity[i]
+        if not (math.isfinite(phi) and math.isfinite(dphi)):
+            return self.reject('joint_states: NaN or inf')
+        t = _stamp(msg)
+        dt = self.p['control_period'] if self.t_prev is None or t <= self.t_prev \
+            else t - self.t_prev
+        if self.program is None or not self.program.covers(t):
+            self.counters['program_missing'] += 1
+            return
+        u, _ = self.program.at(t)
+        if self.p['use_feedforward']:
+            if self.feedforward is not None and self.feedforward.covers(t):
+                u = u + self.feedforward.at(t)[0]
+            else:
+                self.counters['feedforward_missing'] += 1
+        dM = self.dM if self.p['use_compensation'] else 0.0
+        tau = self.servo.step(dt, float(u[0]), phi, dphi, dM)
+        self.t_prev = t
+        self.ticks += 1
+        out = JointState(name=[self.joint], effort=[float(tau)])
+        out.header.stamp = msg.header.stamp
+        self.cmd.publish(out)
+
+
+def main(args=None) -> int:
+    """Run the joint_servo node."""
+    return run_node(JointServo, args, __doc__, PARAMS)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

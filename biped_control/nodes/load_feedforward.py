@@ -1,0 +1,116 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""load_feedforward: the "proper signal generator" of Fig. 18 (equivalent inputs K_j(t)).
+
+"As the biped locomotion system is moved, forced by the kinematic dynamic algorithm, it is
+possible to solve the servo loads F_Lj(t) analytically, assuming that the system obeys the
+algorithm.  Transforming the F_Lj(t) in the equivalent input signal K_j(t) is accomplished and
+the result is superimposed upon the signal phi_j(t)."  The loads come from the synergy file
+(inverse dynamics along the program, biped_control.zmp.ZmpDynamics.joint_loads); the transform
+is the exact inverse of the servo model (biped_control.servo.equivalent_input) with the same
+servo parameters as the joint servos (biped_control.program.drive_servo_params).
+
+Topic: ``feedforward`` (trajectory_msgs/JointTrajectory, QOS_PROGRAM): joint_names = the 8
+drives (model.COORDS); per point, positions = K_j [rad], velocities = K_j' [rad/s] (by
+differences), effort = F_Lj [N m]; published for a window ahead of the clock.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.time import Time
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..model import COORDS
+from ..program import drive_servo_params, LoadProgram
+from ..servo import equivalent_input
+from ..synergy import Synergy
+from .common import BipedNode, ParameterSpec, QOS_PROGRAM, run_node
+from .function_generator import _duration
+
+SERVO_PARAMS = (
+    ParameterSpec('bandwidth_hz', 2.5, 'servo bandwidth f_n (Hz): kp = J (2 pi f_n)^2',
+                  lo=0.1, hi=8.0),
+    ParameterSpec('zeta', 0.8, 'servo damping ratio: kd = 2 zeta J 2 pi f_n', lo=0.1, hi=3.0),
+    ParameterSpec('tau_a', 0.03, 'pneumatic actuator lag time constant (s)', lo=0.001, hi=0.2),
+    ParameterSpec('tau_max', 300.0, 'torque saturation (N m)', lo=1.0, hi=2000.0),
+)
+PARAMS = (
+    ParameterSpec('synergy_file', '', 'synergy.npz written by synthesize_gait', read_only=True),
+    ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike', lo=0.0, hi=1e9),
+    ParameterSpec('window', 0.2, 'length (s) of the program published ahead of the clock',
+                  lo=0.005, hi=10.0),
+    ParameterSpec('points', 41, 'points per published window', lo=2, hi=10000),
+    ParameterSpec('publish_period', 0.05, 'clock time (s) between two published windows',
+                  lo=0.001, hi=10.0),
+) + SERVO_PARAMS
+
+
+class LoadFeedforward(BipedNode):
+    """Publish K_j(t) and F_Lj(t) of the 8 drives for a window ahead of the clock."""
+
+    def __init__(self, **kwargs):
+        """Declare the parameters, load the synergy and the servo model, start the timer."""
+        super().__init__('load_feedforward', PARAMS, **kwargs)
+        if not self.p['synergy_file']:
+            raise ValueError('parameter synergy_file is required')
+        if self.p['window'] < self.p['publish_period']:
+            raise ValueError('parameter window must be >= publish_period')
+        self.synergy = Synergy.load(self.p['synergy_file'])
+        self.loads = LoadProgram(self.synergy)
+        self.servo = drive_servo_params(self.synergy, self.p['bandwidth_hz'], self.p['zeta'],
+                                        self.p['tau_a'], self.p['tau_max'])
+        self.pub = self.create_publisher(JointTrajectory, 'feedforward', QOS_PROGRAM)
+        self.saturated = 0
+        self.create_timer(self.p['publish_period'], self.publish_window)
+        self.create_timer(1.0, lambda: self.publish_diagnostics(
+            values={'windows_with_saturation': self.saturated}))
+
+    def inputs(self, t_gait: np.ndarray) -> tuple:
+        """Return (K (n, 8), F_L (n, 8), valid (n, 8)) at gait times t_gait."""
+        F, dF = self.loads.at(t_gait)
+        dphi = self.synergy.evaluate(t_gait, 1)
+        K, valid = equivalent_input(F, dF, np.zeros_like(dphi), dphi, self.servo)
+        return K, F, valid
+
+    def window_at(self, now: float) -> JointTrajectory:
+        """Return the window of equivalent inputs starting at clock time ``now``."""
+        rel = np.linspace(0.0, self.p['window'], self.p['points'])
+        tg = np.maximum(now + rel - self.p['t0'], 0.0)
+        K, F, valid = self.inputs(tg)
+        if not np.all(valid):
+            self.saturated += 1
+        dK = np.gradient(K, rel, axis=0)
+        msg = JointTrajectory()
+        msg.header.stamp = Time(nanoseconds=int(round(now * 1e9))).to_msg()
+        msg.joint_names = list(COORDS)
+        msg.points = [JointTrajectoryPoint(positions=K[k].tolist(), velocities=dK[k].tolist(),
+                                           effort=F[k].tolist(),
+                                           time_from_start=_duration(float(rel[k])))
+                      for k in range(len(rel))]
+        return msg
+
+    def publish_window(self) -> None:
+        """Publish the window starting at the current clock time."""
+        self.pub.publish(self.window_at(self.get_clock().now().nanoseconds * 1e-9))
+
+
+def main(args=None) -> int:
+    """Run the load_feedforward node."""
+    return run_node(LoadFeedforward, args, __doc__, PARAMS)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
