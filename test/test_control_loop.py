@@ -1,0 +1,161 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The single-process loop of Fig. 18 (biped_control.control_loop) on the level gait."""
+
+import numpy as np
+import pytest
+
+from biped_control import control_loop as cl
+from biped_control.model import BipedModel, COORDS
+from biped_control.plant import Plant
+from biped_control.servo import equivalent_input
+from biped_control.synthesize import synthesize_gait
+
+
+@pytest.fixture(scope='module')
+def bm():
+    """Return the default biped."""
+    return BipedModel()
+
+
+@pytest.fixture(scope='module')
+def syn(bm):
+    """Synthesize the default level gait once (about 10 s)."""
+    s, _ = synthesize_gait(bm, 'level')
+    return s
+
+
+def test_reset_matches_the_synergy_in_single_support(bm, syn):
+    """At t = 0.3 T the pads carry the required vertical force at the prescribed ZMP."""
+    pl = Plant(bm)
+    info = pl.reset_from_synergy(syn, 0.3)
+    f = pl.transducer_forces()
+    assert info['anchor'] == 'l' and np.all(f[3:] == 0.0) and np.all(f[:3] > 10.0)
+    assert abs(f.sum() - info['ground_force'][2]) < 0.01 * info['ground_force'][2]
+    i = int(0.3 / syn.period * len(syn.t))
+    assert np.linalg.norm(pl.zmp()[:2] - syn.zmp[i, :2]) < 5e-3
+
+
+def test_function_generators_and_feedforward_are_periodic(syn):
+    """phi_j(t) and F_Lj(t) repeat with T; K_j is servo.equivalent_input of the loads."""
+    fg, ff = cl.FunctionGenerators(syn), cl.LoadFeedforward(syn)
+    T = syn.period
+    for t in (0.013, 0.4, 0.77):
+        np.testing.assert_allclose(fg(t + 3 * T), fg(t), atol=1e-9)
+        F, dF = ff.loads(t)
+        F3, dF3 = ff.loads(t + 3 * T)
+        np.testing.assert_allclose(F3, F, atol=1e-8)
+        sp = cl.make_servo_params(syn)
+        K = ff.equivalent_input(t, fg(t, 1), sp)
+        j = COORDS.index('r_knee')
+        Kj, _ = equivalent_input(F[j], dF[j], 0.0, fg(t, 1)[j], sp[j])
+        assert abs(K[j] - float(Kj)) < 1e-12
+
+
+def test_servo_params_defaults(syn):
+    """Geometric-mean inertia for every drive, the frontal drive at its own bandwidth."""
+    sp = cl.make_servo_params(syn, 5.0, 1.0)
+    J = cl.reflected_inertia(syn, 'geometric')
+    w5, w1 = 2 * np.pi * 5.0, 2 * np.pi * 1.0
+    k = COORDS.index('frontal')
+    assert abs(sp[0].kp - J[0] * w5 ** 2) < 1e-9 * sp[0].kp
+    assert abs(sp[k].kp - J[k] * w1 ** 2) < 1e-9 * sp[k].kp
+    peak = np.max(np.abs(syn.loads), axis=0)
+    assert all(p.tau_max >= 1.25 * pk - 1e-9 for p, pk in zip(sp, peak))
+    d = np.diagonal(syn.A[:, :, :8], axis1=1, axis2=2)
+    assert cl.reflected_inertia(syn, 'min')[0] == d[:, 0].min()
+
+
+def test_feedforward_tracks_better_at_the_same_gain(bm, syn):
+    """One second of walking: with K_j the RMS joint error is far smaller than without."""
+    sp = cl.make_servo_params(syn)
+    on = cl.summarize(cl.run(syn, 1.0, servo_params=sp, feedforward=True, bm=bm))
+    off = cl.summarize(cl.run(syn, 1.0, servo_params=sp, feedforward=False, bm=bm))
+    assert not on['fallen']
+    assert on['rms_all_deg'] < 0.3 * off['rms_all_deg'], (on['rms_deg'], off['rms_deg'])
+    assert on['rms_all_deg'] < 1.5
+
+
+def test_default_loop_stays_upright(bm, syn):
+    """The default loop (K_j on, no compensation) walks 2.5 s upright and forward."""
+    res = cl.run(syn, 2.5, bm=bm)
+    s = cl.summarize(res)
+    assert not res['fallen'] and s['walked_s'] == 2.5
+    assert s['distance_m'] > 1.8                     # about 1 m/s
+    assert s['zmp_err_rms_m'] < 0.15
+    assert res['t'].shape == (1250,) and res['q'].shape == (1250, 8)
+
+
+def test_loop_is_deterministic(bm, syn):
+    """Two runs with the same inputs give bit-identical records (with compensation)."""
+    kw = dict(duration=0.4, compensation='gyro', push=cl.Push(0.1, 'trunk', (30.0, 0, 0), 0.05),
+              bm=bm)
+    a, b = cl.run(syn, **kw), cl.run(syn, **kw)
+    for key in ('q', 'dq', 'torques', 'dM', 'forces', 'base_pos'):
+        assert np.array_equal(a[key], b[key]), key
+
+
+def test_gyro_compensation_vanishes_on_the_synergy_and_restores(syn):
+    """The moments vanish on the ideal synergy (eqs. 21-24) and oppose internal errors."""
+    fg = cl.FunctionGenerators(syn)
+    g = cl.GyroCompensation(syn)
+    t = 0.3
+    q, dq = fg(t), fg(t, 1)
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    # the trunk orientation the synergy implies: pitch = B[4] phi (xi = 0), no roll
+    pitch = syn.B[0][4, :8] @ q
+    quat = np.array([np.cos(pitch / 2), 0.0, np.sin(pitch / 2), 0.0])
+    gyro = np.array([0.0, syn.B[0][4, :8] @ dq, 0.0])
+    xi, dxi = g.tipping('l', q, dq, gyro, quat)
+    np.testing.assert_allclose(xi, 0.0, atol=1e-12)
+    np.testing.assert_allclose(dxi, 0.0, atol=1e-12)
+    dM = g.moments(t, 'l', q, dq, gyro, quat, fg, t)
+    assert np.abs(dM).max() < 1e-9
+    rng = np.random.default_rng(3)
+    internal = cl.GyroCompensation(syn, cl.CompensationParams(deviations='internal'))
+    for _ in range(5):
+        e = rng.normal(0.0, 0.01, 8)
+        dM = internal.moments(t, 'l', q + e, dq, gyro, level, fg, t)
+        assert e @ dM < 0.0                  # A is positive definite: dM opposes the error
+
+
+def test_transducer_increments_and_validity(bm, syn):
+    """Eq. 35 about the nominal ZMP: CoP ahead of it gives M_y < 0; off when a pad unloads."""
+    tc = cl.TransducerCompensation(syn, bm)
+    i = int(0.3 / syn.period * len(syn.t))                # single support on the left foot
+    sole = np.array(syn.anchor_pos[i])
+    p = syn.zmp[i]
+    pads = np.zeros((6, 3))
+    pads[:3, :2] = sole[:2] + np.array([[-0.095, 0.0], [0.12, 0.04], [0.12, -0.04]])
+    pads[3:, :2] = pads[:3, :2] + [0.5, -0.16]
+    F = np.array([300.0, 200.0, 200.0, 0.0, 0.0, 0.0])
+    dMx, dMy = tc.increments(i, F, pads, sole, np.eye(3))
+    cop = F @ pads / F.sum()
+    assert abs(dMy + (cop[0] - p[0]) * F.sum()) < 1e-9
+    assert abs(dMx - (cop[1] - p[1]) * F.sum()) < 1e-9
+    dM = tc.moments(0.3, i, 'l', F, pads, sole, np.eye(3))
+    assert np.all(np.isfinite(dM)) and np.abs(dM).max() > 0.0
+    F[1] = 0.0
+    assert not tc.moments(0.3, i, 'l', F, pads, sole, np.eye(3)).any()
+
+
+def test_run_rejects_bad_arguments(bm, syn):
+    """Unknown modes and control periods that are not whole plant steps raise ValueError."""
+    with pytest.raises(ValueError):
+        cl.run(syn, 0.01, compensation='magic', bm=bm)
+    with pytest.raises(ValueError):
+        cl.run(syn, 0.01, control_dt=0.0015, bm=bm)
+    with pytest.raises(ValueError):
+        cl.run(syn, 0.01, sensor_delay=-1, bm=bm)
