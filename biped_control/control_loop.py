@@ -89,6 +89,8 @@ import numpy as np
 from .compensation import Compensator
 from .model import BipedModel, COORDS, SIDES
 from .plant import Plant
+from .program import (default_tau_max, LoadProgram, make_servo_params,  # noqa: F401
+                      reflected_inertia)
 from .servo import equivalent_input, PneumaticServo, ServoParams
 from .synergy import Synergy
 from .transducer import acceleration_sensitivities, all_loaded, solve_increments
@@ -137,21 +139,18 @@ class FunctionGenerators:
 class LoadFeedforward:
     """The signal generator of Fig. 18: F_Lj(t) -> K_j(t) (servo.equivalent_input).
 
-    ``syn.loads`` (n, 8) is interpolated linearly and periodically; its rate ``F_Lj'`` comes
-    from periodic central differences of the samples.
+    The loads and their rates come from :class:`biped_control.program.LoadProgram` (linear,
+    periodic), as in the load_feedforward node.
     """
 
     def __init__(self, syn: Synergy, t0: float = 0.0):
-        """Precompute the periodic load rates."""
+        """Bind to the synergy's load program."""
         self.syn, self.t0, self.T = syn, float(t0), syn.period
-        h = self.T / len(syn.t)
-        self.L = np.asarray(syn.loads, dtype=float)
-        self.dL = (np.roll(self.L, -1, axis=0) - np.roll(self.L, 1, axis=0)) / (2.0 * h)
+        self.program = LoadProgram(syn)
 
     def loads(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Return (F_L, F_L') [N m, N m/s] at loop time ``t`` (COORDS)."""
-        tt = self.t0 + t
-        return _periodic_interp(self.L, self.T, tt), _periodic_interp(self.dL, self.T, tt)
+        return self.program.at(self.t0 + t)
 
     def equivalent_input(self, t: float, dphi_ref: np.ndarray,
                          params: Sequence[ServoParams]) -> np.ndarray:
@@ -159,60 +158,6 @@ class LoadFeedforward:
         F, dF = self.loads(t)
         return np.array([float(equivalent_input(F[j], dF[j], 0.0, dphi_ref[j], params[j])[0])
                          for j in range(_N8)])
-
-
-def reflected_inertia(syn: Synergy, how: str = 'mean') -> np.ndarray:
-    """Return the (8,) reflected inertias [kg m^2] of the drives: the diagonal of A (eq. 28).
-
-    ``A[j, j](t)`` is computed with the anchor foot fixed, so a leg joint alternates between its
-    stance value (the whole biped turning about it: 65 kg m^2 at the ankle) and its swing value
-    (the distal segments only: 0.008 kg m^2 at the ankle).  ``how``: 'mean' over the period
-    (the default of the brief), 'min' (the swing value), 'max' (the stance value) or
-    'geometric' (the geometric mean).
-    """
-    d = np.diagonal(np.asarray(syn.A)[:, :, :_N8], axis1=1, axis2=2)
-    if how == 'mean':
-        return d.mean(axis=0)
-    if how == 'min':
-        return d.min(axis=0)
-    if how == 'max':
-        return d.max(axis=0)
-    if how == 'geometric':
-        return np.exp(np.log(d).mean(axis=0))
-    raise ValueError(f"how must be 'mean', 'min', 'max' or 'geometric', got {how!r}")
-
-
-def default_tau_max(syn: Synergy, factor: float = 1.25, floor: float = 150.0) -> np.ndarray:
-    """Return per-drive torque limits [N m]: ``max(floor, factor * peak |F_L|)``.
-
-    The servo module's default 150 N m is below the nominal peak hip (204 N m) and knee
-    (189 N m) loads of the level gait; a servo that cannot deliver F_L makes K_j invalid.
-    """
-    peak = np.max(np.abs(np.asarray(syn.loads)), axis=0)
-    return np.maximum(floor, factor * peak)
-
-
-def make_servo_params(syn: Synergy, bandwidth_hz: float | Sequence[float] = 5.0,
-                      frontal_bandwidth_hz: float | None = 1.0, zeta: float = 0.8,
-                      tau_a: float = 0.03, tau_max: float | Sequence[float] | None = None,
-                      inertia: str | Sequence[float] = 'geometric') -> list[ServoParams]:
-    """Return one :class:`ServoParams` per drive (COORDS) from the bandwidth and inertia.
-
-    ``kp = J w^2``, ``kd = 2 zeta J w``, ``w = 2 pi f`` (:meth:`ServoParams.from_bandwidth`)
-    with ``f = bandwidth_hz`` (a scalar or 8 values), except the frontal drive theta, which gets
-    ``frontal_bandwidth_hz`` unless that is None.  ``J`` is a :func:`reflected_inertia` mode or
-    8 values; ``tau_max`` defaults to :func:`default_tau_max`.  Why the defaults ('geometric',
-    5 Hz, frontal 1 Hz) and not the mean inertia: see the module docstring.
-    """
-    J = (reflected_inertia(syn, inertia) if isinstance(inertia, str)
-         else np.asarray(inertia, dtype=float))
-    bw = np.array(np.broadcast_to(np.asarray(bandwidth_hz, dtype=float), (_N8,)))
-    if frontal_bandwidth_hz is not None:
-        bw[COORDS.index('frontal')] = frontal_bandwidth_hz
-    tm = np.broadcast_to(default_tau_max(syn) if tau_max is None
-                         else np.asarray(tau_max, dtype=float), (_N8,))
-    return [ServoParams.from_bandwidth(float(J[j]), float(bw[j]), zeta, tau_a, float(tm[j]))
-            for j in range(_N8)]
 
 
 @dataclass(frozen=True)

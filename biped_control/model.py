@@ -210,9 +210,9 @@ def build_mjcf(p: BipedParams) -> str:
     </body>
   </worldbody>
   <equality>
-    <joint joint1="r_hip_roll" joint2="l_hip_roll" polycoef="0 1 0 0 0"/>
-    <joint joint1="l_ankle_roll" joint2="l_hip_roll" polycoef="0 1 0 0 0"/>
-    <joint joint1="r_ankle_roll" joint2="l_hip_roll" polycoef="0 1 0 0 0"/>
+    <joint joint1="r_hip_roll" joint2="l_hip_roll" polycoef="0 1 0 0 0" solref="0.002 1"/>
+    <joint joint1="l_ankle_roll" joint2="l_hip_roll" polycoef="0 1 0 0 0" solref="0.002 1"/>
+    <joint joint1="r_ankle_roll" joint2="l_hip_roll" polycoef="0 1 0 0 0" solref="0.002 1"/>
   </equality>
   <actuator>
 {chr(10).join(f'    <motor name="{j}" joint="{j}"/>' for j in PROGRAM_JOINTS + ('trunk_pitch',))}

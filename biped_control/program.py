@@ -20,16 +20,23 @@
 * :class:`LoadProgram` — the nominal servo loads F_Lj(t) of the synergy (inverse dynamics
   along the program, "assuming that the system obeys the algorithm") and their rate, periodic
   in T, by trigonometric interpolation of the stored samples.
-* :func:`drive_servo_params` — the servo parameters of the 8 drives, from one bandwidth and the
-  reflected inertia of each drive (the diagonal of the sensitivity matrix A of eq. 28, averaged
-  over the period), so that the servos and the load feedforward share one model.
+* :func:`make_servo_params` / :func:`drive_servo_params` — the servo parameters of the 8
+  drives from a bandwidth and each drive's reflected inertia (the diagonal of the sensitivity
+  matrix A of eq. 28, geometric mean over the period), so that the servos, the load
+  feedforward and the in-process reference loop (biped_control.control_loop) share one model.
 """
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 
+from .model import COORDS
 from .servo import ServoParams
+from .synergy import Synergy
+
+_N8 = len(COORDS)
 
 
 class ProgramWindow:
@@ -71,38 +78,91 @@ class ProgramWindow:
 
 
 class LoadProgram:
-    """F_Lj(t) and F_Lj'(t) of a synergy, periodic in T (trigonometric interpolation)."""
+    """F_Lj(t) and F_Lj'(t) of a synergy, periodic in T.
+
+    ``syn.loads`` (n, 8) is interpolated linearly and periodically; the rate comes from
+    periodic central differences of the samples (no ringing at the sharp load changes of the
+    double support, where a trigonometric interpolation would overshoot).
+    """
 
     def __init__(self, syn):
-        """Fit the series through every stored sample of ``syn.loads``."""
-        n = len(syn.t)
+        """Precompute the periodic load rates."""
         self.T = syn.period
-        c = np.fft.rfft(syn.loads, axis=0) / n
-        K = (n - 1) // 2                  # drop the Nyquist term: real, exact interpolation
-        self.a0 = c[0].real
-        self.a = 2 * c[1:K + 1].real
-        self.b = -2 * c[1:K + 1].imag
-        self.w = 2 * np.pi / self.T * np.arange(1, K + 1)
+        self.L = np.asarray(syn.loads, dtype=float)
+        h = self.T / len(self.L)
+        self.dL = (np.roll(self.L, -1, axis=0) - np.roll(self.L, 1, axis=0)) / (2.0 * h)
 
     def at(self, t) -> tuple:
         """Return (F_L, F_L') at time(s) t: shapes (8,) or (len(t), 8)."""
-        ph = np.multiply.outer(np.asarray(t, dtype=float), self.w)
-        cs, sn = np.cos(ph), np.sin(ph)
-        F = self.a0 + cs @ self.a + sn @ self.b
-        dF = -(sn @ (self.w[:, None] * self.a)) + cs @ (self.w[:, None] * self.b)
-        return F, dF
+        n = len(self.L)
+        u = np.mod(np.asarray(t, dtype=float), self.T) / self.T * n
+        i = np.floor(u).astype(int)
+        w = (u - i)[..., None]
+        i0, i1 = i % n, (i + 1) % n
+        return ((1.0 - w) * self.L[i0] + w * self.L[i1],
+                (1.0 - w) * self.dL[i0] + w * self.dL[i1])
 
 
-def drive_servo_params(syn, bandwidth_hz: float = 2.5, zeta: float = 0.8, tau_a: float = 0.03,
-                       tau_max: float = 300.0) -> ServoParams:
-    """Return ServoParams for the 8 drives (COORDS order) sharing one bandwidth.
+def reflected_inertia(syn: Synergy, how: str = 'mean') -> np.ndarray:
+    """Return the (8,) reflected inertias [kg m^2] of the drives: the diagonal of A (eq. 28).
 
-    The reflected inertia of drive k is the mean over the period of A[k, k] (eq. 28): the
-    inertia the drive sees with the support foot fixed.
+    ``A[j, j](t)`` is computed with the anchor foot fixed, so a leg joint alternates between its
+    stance value (the whole biped turning about it: 65 kg m^2 at the ankle) and its swing value
+    (the distal segments only: 0.008 kg m^2 at the ankle).  ``how``: 'mean' over the period
+    (the default of the brief), 'min' (the swing value), 'max' (the stance value) or
+    'geometric' (the geometric mean).
     """
-    inertia = np.mean(syn.A[:, np.arange(8), np.arange(8)], axis=0)
-    if np.any(inertia <= 0):
-        raise ValueError('the synergy gives a non-positive reflected inertia')
-    w = 2.0 * np.pi * bandwidth_hz       # ServoParams.from_bandwidth, for all drives at once
-    return ServoParams(kp=inertia * w * w, kd=2.0 * zeta * inertia * w, tau_a=tau_a,
-                       tau_max=tau_max)
+    d = np.diagonal(np.asarray(syn.A)[:, :, :_N8], axis1=1, axis2=2)
+    if how == 'mean':
+        return d.mean(axis=0)
+    if how == 'min':
+        return d.min(axis=0)
+    if how == 'max':
+        return d.max(axis=0)
+    if how == 'geometric':
+        return np.exp(np.log(d).mean(axis=0))
+    raise ValueError(f"how must be 'mean', 'min', 'max' or 'geometric', got {how!r}")
+
+
+def default_tau_max(syn: Synergy, factor: float = 1.25, floor: float = 150.0) -> np.ndarray:
+    """Return per-drive torque limits [N m]: ``max(floor, factor * peak |F_L|)``.
+
+    The servo module's default 150 N m is below the nominal peak hip (204 N m) and knee
+    (189 N m) loads of the level gait; a servo that cannot deliver F_L makes K_j invalid.
+    """
+    peak = np.max(np.abs(np.asarray(syn.loads)), axis=0)
+    return np.maximum(floor, factor * peak)
+
+
+def make_servo_params(syn: Synergy, bandwidth_hz: float | Sequence[float] = 5.0,
+                      frontal_bandwidth_hz: float | None = 1.0, zeta: float = 0.8,
+                      tau_a: float = 0.03, tau_max: float | Sequence[float] | None = None,
+                      inertia: str | Sequence[float] = 'geometric') -> list[ServoParams]:
+    """Return one :class:`ServoParams` per drive (COORDS) from the bandwidth and inertia.
+
+    ``kp = J w^2``, ``kd = 2 zeta J w``, ``w = 2 pi f`` (:meth:`ServoParams.from_bandwidth`)
+    with ``f = bandwidth_hz`` (a scalar or 8 values), except the frontal drive theta, which gets
+    ``frontal_bandwidth_hz`` unless that is None.  ``J`` is a :func:`reflected_inertia` mode or
+    8 values; ``tau_max`` defaults to :func:`default_tau_max`.  Why the defaults ('geometric',
+    5 Hz, frontal 1 Hz) and not the mean inertia: see the module docstring.
+    """
+    J = (reflected_inertia(syn, inertia) if isinstance(inertia, str)
+         else np.asarray(inertia, dtype=float))
+    bw = np.array(np.broadcast_to(np.asarray(bandwidth_hz, dtype=float), (_N8,)))
+    if frontal_bandwidth_hz is not None:
+        bw[COORDS.index('frontal')] = frontal_bandwidth_hz
+    tm = np.broadcast_to(default_tau_max(syn) if tau_max is None
+                         else np.asarray(tau_max, dtype=float), (_N8,))
+    return [ServoParams.from_bandwidth(float(J[j]), float(bw[j]), zeta, tau_a, float(tm[j]))
+            for j in range(_N8)]
+
+
+def drive_servo_params(syn: Synergy, bandwidth_hz: float = 5.0,
+                       frontal_bandwidth_hz: float | None = 1.0, zeta: float = 0.8,
+                       tau_a: float = 0.03, tau_max=None,
+                       inertia: str = 'geometric') -> ServoParams:
+    """Return the 8 drives' servo parameters as one ServoParams with (8,) arrays."""
+    ps = make_servo_params(syn, bandwidth_hz, frontal_bandwidth_hz, zeta, tau_a, tau_max,
+                           inertia)
+    return ServoParams(kp=np.array([p.kp for p in ps]), kd=np.array([p.kd for p in ps]),
+                       tau_a=tau_a, tau_max=np.array([p.tau_max for p in ps]))

@@ -39,11 +39,11 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ..model import COORDS
-from ..program import drive_servo_params, ProgramWindow
+from ..program import ProgramWindow
 from ..servo import PneumaticServo, ServoParams
 from ..synergy import Synergy
 from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
-from .load_feedforward import SERVO_PARAMS
+from .load_feedforward import SERVO_PARAMS, servo_bank
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz (for the reflected inertia of the drive)',
@@ -80,10 +80,9 @@ class JointServo(BipedNode):
         syn = Synergy.load(self.p['synergy_file'])
         self.joint = self.p['joint']
         k = COORDS.index(self.joint)
-        bank = drive_servo_params(syn, self.p['bandwidth_hz'], self.p['zeta'], self.p['tau_a'],
-                                  self.p['tau_max'])
+        bank = servo_bank(self, syn)
         self.params = ServoParams(kp=float(bank.kp[k]), kd=float(bank.kd[k]),
-                                  tau_a=self.p['tau_a'], tau_max=self.p['tau_max'])
+                                  tau_a=self.p['tau_a'], tau_max=float(bank.tau_max[k]))
         self.servo = PneumaticServo(self.params)
         self.k = k
         self.program = None

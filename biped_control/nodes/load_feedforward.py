@@ -41,12 +41,25 @@ from .common import BipedNode, ParameterSpec, QOS_PROGRAM, run_node
 from .function_generator import _duration
 
 SERVO_PARAMS = (
-    ParameterSpec('bandwidth_hz', 2.5, 'servo bandwidth f_n (Hz): kp = J (2 pi f_n)^2',
-                  lo=0.1, hi=8.0),
+    ParameterSpec('bandwidth_hz', 5.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
+                  '(2 pi f_n)^2, J the geometric mean of A[j, j] over the period', lo=0.1,
+                  hi=20.0),
+    ParameterSpec('frontal_bandwidth_hz', 1.0, 'bandwidth of the frontal (theta) drive (Hz)',
+                  lo=0.1, hi=20.0),
     ParameterSpec('zeta', 0.8, 'servo damping ratio: kd = 2 zeta J 2 pi f_n', lo=0.1, hi=3.0),
     ParameterSpec('tau_a', 0.03, 'pneumatic actuator lag time constant (s)', lo=0.001, hi=0.2),
-    ParameterSpec('tau_max', 300.0, 'torque saturation (N m)', lo=1.0, hi=2000.0),
+    ParameterSpec('tau_max', 0.0, 'torque saturation (N m); 0: 1.25 x the peak nominal load, '
+                  'at least 150 N m', lo=0.0, hi=5000.0),
 )
+
+
+def servo_bank(node, syn):
+    """Return the drives' ServoParams (8,) from a node's servo parameters."""
+    p = node.p
+    return drive_servo_params(syn, p['bandwidth_hz'], p['frontal_bandwidth_hz'], p['zeta'],
+                              p['tau_a'], p['tau_max'] or None)
+
+
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz written by synthesize_gait', read_only=True),
     ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike', lo=0.0, hi=1e9),
@@ -70,8 +83,7 @@ class LoadFeedforward(BipedNode):
             raise ValueError('parameter window must be >= publish_period')
         self.synergy = Synergy.load(self.p['synergy_file'])
         self.loads = LoadProgram(self.synergy)
-        self.servo = drive_servo_params(self.synergy, self.p['bandwidth_hz'], self.p['zeta'],
-                                        self.p['tau_a'], self.p['tau_max'])
+        self.servo = servo_bank(self, self.synergy)
         self.pub = self.create_publisher(JointTrajectory, 'feedforward', QOS_PROGRAM)
         self.saturated = 0
         self.create_timer(self.p['publish_period'], self.publish_window)
