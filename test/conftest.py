@@ -52,3 +52,30 @@ def rclpy_context() -> Iterator[object]:
         yield ctx
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture(scope='session')
+def synergy_file(tmp_path_factory):
+    """Synthesize a coarse level-gait synergy once per session; return its path."""
+    from biped_control.gait import KinematicProgram, load_gait
+    from biped_control.model import BipedModel
+    from biped_control.synergy import synthesize
+
+    bm = BipedModel()
+    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level')), samples_per_half=60)
+    path = tmp_path_factory.mktemp('synergy') / 'level.npz'
+    syn.save(path)
+    return path
+
+
+@pytest.fixture
+def spin_until():
+    """Return spin(executor, condition, timeout=10): spin until the condition holds."""
+    import time
+
+    def spin(ex, cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and not cond():
+            ex.spin_once(timeout_sec=0.02)
+        return cond()
+    return spin

@@ -15,10 +15,8 @@
 """function_generator in a real rclpy graph: its program equals the synergy's on sim time."""
 
 import os
-from pathlib import Path
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -27,34 +25,15 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from biped_control.gait import KinematicProgram, load_gait
-from biped_control.model import BipedModel, COORDS
+from biped_control.model import COORDS
 from biped_control.nodes.common import QOS_PROGRAM
 from biped_control.nodes.function_generator import FunctionGenerator
-from biped_control.synergy import synthesize
 
 pytestmark = pytest.mark.ros
 
 
-@pytest.fixture(scope='module')
-def synergy_file(tmp_path_factory) -> Path:
-    """Synthesize a coarse level synergy once for the module."""
-    bm = BipedModel()
-    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level')), samples_per_half=60)
-    path = tmp_path_factory.mktemp('fg') / 'level.npz'
-    syn.save(path)
-    return path
-
-
-def _spin_until(ex, cond, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not cond():
-        ex.spin_once(timeout_sec=0.02)
-    return cond()
-
-
 @pytest.mark.parametrize('joint', ['l_knee', 'r_hip_pitch', 'trunk_pitch'])
-def test_program_matches_the_synergy_on_sim_time(rclpy_context, synergy_file, joint):
+def test_program_matches_the_synergy_on_sim_time(rclpy_context, synergy_file, spin_until, joint):
     """With /clock at t = 1.3 s and t0 = 0.5 s the window is the synergy at t - t0."""
     from biped_control.synergy import Synergy
     syn = Synergy.load(synergy_file)
@@ -70,9 +49,9 @@ def test_program_matches_the_synergy_on_sim_time(rclpy_context, synergy_file, jo
     ex.add_node(probe)
     msg = Clock()
     msg.clock.sec, msg.clock.nanosec = 1, 300_000_000
-    assert _spin_until(ex, lambda: (clock.publish(msg) or True) and fg.get_clock().now()
-                       .nanoseconds == 1_300_000_000)
-    assert _spin_until(ex, lambda: any(m.header.stamp.sec == 1 for m in got))
+    assert spin_until(ex, lambda: (clock.publish(msg) or True) and fg.get_clock().now()
+                      .nanoseconds == 1_300_000_000)
+    assert spin_until(ex, lambda: any(m.header.stamp.sec == 1 for m in got))
     m = [m for m in got if m.header.stamp.sec == 1][-1]
     assert m.joint_names == [joint] and len(m.points) == fg.p['points']
     t = np.array([1.3 + p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
@@ -88,7 +67,7 @@ def test_program_matches_the_synergy_on_sim_time(rclpy_context, synergy_file, jo
     probe.destroy_node()
 
 
-def test_bad_parameters_are_refused(rclpy_context, synergy_file):
+def test_bad_parameters_are_refused(rclpy_context, synergy_file, spin_until):
     """An unknown joint or a window shorter than the period fails with a clear message."""
     with pytest.raises(ValueError, match='joint must be one of'):
         FunctionGenerator(context=rclpy_context, parameter_overrides=[

@@ -14,8 +14,6 @@
 
 """load_feedforward and joint_servo in a real rclpy graph, against the core computation."""
 
-from pathlib import Path
-import time
 
 import numpy as np
 import pytest
@@ -26,34 +24,16 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from biped_control.gait import KinematicProgram, load_gait
-from biped_control.model import BipedModel, COORDS
+from biped_control.model import COORDS
 from biped_control.nodes.common import QOS_CONTROL, QOS_PROGRAM
 from biped_control.nodes.function_generator import FunctionGenerator
 from biped_control.nodes.joint_servo import JointServo
 from biped_control.nodes.load_feedforward import LoadFeedforward
 from biped_control.program import drive_servo_params, LoadProgram
 from biped_control.servo import equivalent_input, PneumaticServo, ServoParams
-from biped_control.synergy import Synergy, synthesize
+from biped_control.synergy import Synergy
 
 pytestmark = pytest.mark.ros
-
-
-@pytest.fixture(scope='module')
-def synergy_file(tmp_path_factory) -> Path:
-    """Synthesize a coarse level synergy once for the module."""
-    bm = BipedModel()
-    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level')), samples_per_half=60)
-    path = tmp_path_factory.mktemp('sv') / 'level.npz'
-    syn.save(path)
-    return path
-
-
-def _spin_until(ex, cond, timeout=10.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end and not cond():
-        ex.spin_once(timeout_sec=0.02)
-    return cond()
 
 
 def _clock(sec, nsec):
@@ -62,7 +42,7 @@ def _clock(sec, nsec):
     return m
 
 
-def test_feedforward_is_the_servo_inverse_of_the_loads(rclpy_context, synergy_file):
+def test_feedforward_is_the_servo_inverse_of_the_loads(rclpy_context, synergy_file, spin_until):
     """The published K_j equals equivalent_input(F_L, F_L', phi') of the core at each point."""
     syn = Synergy.load(synergy_file)
     ff = LoadFeedforward(context=rclpy_context, parameter_overrides=[
@@ -74,8 +54,8 @@ def test_feedforward_is_the_servo_inverse_of_the_loads(rclpy_context, synergy_fi
     ex = SingleThreadedExecutor(context=rclpy_context)
     for n in (ff, probe):
         ex.add_node(n)
-    assert _spin_until(ex, lambda: (clock.publish(_clock(2, 0)) or True)
-                       and any(m.header.stamp.sec == 2 for m in got))
+    assert spin_until(ex, lambda: (clock.publish(_clock(2, 0)) or True)
+                      and any(m.header.stamp.sec == 2 for m in got))
     m = [m for m in got if m.header.stamp.sec == 2][-1]
     assert list(m.joint_names) == list(COORDS)
     t = np.array([2.0 + p.time_from_start.sec + p.time_from_start.nanosec * 1e-9
@@ -89,7 +69,8 @@ def test_feedforward_is_the_servo_inverse_of_the_loads(rclpy_context, synergy_fi
     probe.destroy_node()
 
 
-def test_servo_torque_matches_the_core_and_bad_input_is_counted(rclpy_context, synergy_file):
+def test_servo_torque_matches_the_core_and_bad_input_is_counted(rclpy_context, synergy_file,
+                                                                spin_until):
     """Program + feedforward + joint state in, the core servo's torque out; NaN is rejected."""
     syn = Synergy.load(synergy_file)
     over = [Parameter('synergy_file', value=str(synergy_file)),
@@ -107,15 +88,15 @@ def test_servo_torque_matches_the_core_and_bad_input_is_counted(rclpy_context, s
     ex = SingleThreadedExecutor(context=rclpy_context)
     for n in (fg, ff, sv, probe):
         ex.add_node(n)
-    assert _spin_until(ex, lambda: (clock.publish(_clock(1, 0)) or True)
-                       and sv.program is not None and sv.feedforward is not None
-                       and sv.program.covers(1.01) and sv.feedforward.covers(1.01))
+    assert spin_until(ex, lambda: (clock.publish(_clock(1, 0)) or True)
+                      and sv.program is not None and sv.feedforward is not None
+                      and sv.program.covers(1.01) and sv.feedforward.covers(1.01))
     k = COORDS.index('l_knee')
     phi, dphi = 0.5, 0.1
     js = JointState(name=list(COORDS), position=[phi] * 8, velocity=[dphi] * 8)
     js.header.stamp.sec, js.header.stamp.nanosec = 1, 10_000_000
     states.publish(js)
-    assert _spin_until(ex, lambda: len(cmds) == 1)
+    assert spin_until(ex, lambda: len(cmds) == 1)
     assert cmds[0].name == ['l_knee'] and cmds[0].header.stamp.nanosec == 10_000_000
     bank = drive_servo_params(syn)
     ref = PneumaticServo(ServoParams(kp=float(bank.kp[k]), kd=float(bank.kd[k]), tau_a=0.03,
@@ -131,10 +112,10 @@ def test_servo_torque_matches_the_core_and_bad_input_is_counted(rclpy_context, s
     short = JointState(name=list(COORDS), position=[0.0] * 3, velocity=[0.0] * 8)
     states.publish(bad)
     states.publish(short)
-    assert _spin_until(ex, lambda: sv.counters['rejected_messages'] >= 2)
+    assert spin_until(ex, lambda: sv.counters['rejected_messages'] >= 2)
     assert len(cmds) == 1
     js.header.stamp.nanosec = 12_000_000
     states.publish(js)
-    assert _spin_until(ex, lambda: len(cmds) == 2)
+    assert spin_until(ex, lambda: len(cmds) == 2)
     for n in (fg, ff, sv, probe):
         n.destroy_node()

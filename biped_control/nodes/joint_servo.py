@@ -110,31 +110,30 @@ class JointServo(BipedNode):
                        f'velocities, expected {n}'
         return None
 
+    def _accept(self, what: str, msg: JointTrajectory, column: int, n: int):
+        """Return the window of ``column`` or None (the message is then rejected and counted)."""
+        why = self._check_points(msg, n)
+        if why is None:
+            try:
+                return _window(msg, column)
+            except ValueError as exc:
+                why = str(exc)
+        self.reject(f'{what}: {why}')
+        return None
+
     def on_program(self, msg: JointTrajectory) -> None:
         """Keep the function generator's newest window."""
         if list(msg.joint_names) != [self.joint]:
             return self.reject(f'program for {list(msg.joint_names)}, not [{self.joint}]')
-        why = self._check_points(msg, 1)
-        try:
-            self.program = _window(msg, 0) if why is None else self.program
-        except ValueError as exc:
-            why = str(exc)
-        if why:
-            self.reject(f'program: {why}')
+        self.program = self._accept('program', msg, 0, 1) or self.program
 
     def on_feedforward(self, msg: JointTrajectory) -> None:
         """Keep the load feedforward's newest window (this drive's column)."""
         names = list(msg.joint_names)
         if self.joint not in names:
             return self.reject(f'feedforward without {self.joint}')
-        why = self._check_points(msg, len(names))
-        try:
-            self.feedforward = _window(msg, names.index(self.joint)) if why is None \
-                else self.feedforward
-        except ValueError as exc:
-            why = str(exc)
-        if why:
-            self.reject(f'feedforward: {why}')
+        self.feedforward = self._accept('feedforward', msg, names.index(self.joint),
+                                        len(names)) or self.feedforward
 
     def on_compensation(self, msg: JointState) -> None:
         """Keep the newest compensating moment of this drive."""
