@@ -76,6 +76,7 @@ class FunctionGenerator(BipedNode):
         self.published = 0
         self.create_timer(self.p['publish_period'], self.publish_window)
         self.create_timer(1.0, self._diagnostics)
+        self.publish_window()      # at once: a lock-step plant waits for the first program
         self.get_logger().info(f"{self.p['joint']}: {self.synergy.meta['gait']} S = "
                                f"{self.synergy.meta['S']:g}, T = {self.synergy.period:g} s "
                                f'-> {self.pub.topic_name}')

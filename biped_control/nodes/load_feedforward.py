@@ -87,6 +87,7 @@ class LoadFeedforward(BipedNode):
         self.pub = self.create_publisher(JointTrajectory, 'feedforward', QOS_PROGRAM)
         self.saturated = 0
         self.create_timer(self.p['publish_period'], self.publish_window)
+        self.publish_window()      # at once: a lock-step plant waits for the first program
         self.create_timer(1.0, lambda: self.publish_diagnostics(
             values={'windows_with_saturation': self.saturated}))
 
