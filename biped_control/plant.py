@@ -73,14 +73,13 @@ class Plant:
     ``fall_height`` [m] is the pelvis height below which :meth:`fallen` is True (default: half
     the standing hip height, leg length plus ankle height).
 
-    ``rigid_parallelogram`` (default True) stiffens the three equality constraints of the roll
-    parallelogram on a private copy of the model: solref ``(2 timestep, 1)``, solimp
-    ``(0.99, 0.999, 0.001)``.  With MuJoCo's default ``solref = (0.02, 1)``, which model.py
-    leaves in place, the parallelogram is a soft spring: under the frontal loads of walking the
-    stance ankle roll lags the master joint by up to 2.3 degrees, the pelvis and the swing foot
-    roll with it and the swing foot lands on the edge of its support triangle.  The synergy
-    (its inverse dynamics) assumes the rigid mechanism of Fig. 3.  ``bm.model`` itself is
-    never modified; False simulates ``bm.model`` as it is.
+    ``rigid_parallelogram`` (default True) runs on a private copy of the model whose three
+    equality constraints of the roll parallelogram also get a hard solimp
+    ``(0.99, 0.999, 0.001)`` besides the solref ``(2 timestep, 1)`` that model.py already sets.
+    (With MuJoCo's default ``solref = (0.02, 1)`` the parallelogram was a soft spring: under the
+    frontal loads of walking the stance ankle roll lagged the master joint by up to 2.3 degrees
+    and the swing foot landed on the edge of its support triangle; the synergy assumes the rigid
+    mechanism of Fig. 3.)  ``bm.model`` itself is never modified; False simulates it as it is.
     """
 
     def __init__(self, bm: BipedModel, fall_height: float | None = None,
