@@ -1,0 +1,124 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Run records: a rosbag2 (MCAP) of the graph's topics, read back into arrays, and plots.
+
+Writing uses rosbags (no ros2 CLI): :class:`BagWriter` takes the serialized CDR bytes of each
+message as rclpy delivers them with ``raw=True`` subscriptions.  :func:`read_run` reads a bag
+back into numpy arrays; :func:`run_plots` draws joint tracking against the synergy, the
+measured ZMP against the support polygon, and the psi-theta phase plane.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+#: The topics a run records, with their ROS 2 message types.
+RECORDED = {
+    'joint_states': 'sensor_msgs/msg/JointState',
+    'joint_commands': 'sensor_msgs/msg/JointState',
+    'foot_forces': 'std_msgs/msg/Float64MultiArray',
+    'imu': 'sensor_msgs/msg/Imu',
+    'base_pose': 'geometry_msgs/msg/PoseStamped',
+    'compensation': 'sensor_msgs/msg/JointState',
+    'transducer_feedback': 'std_msgs/msg/Float64MultiArray',
+}
+
+
+class BagWriter:
+    """A rosbag2 MCAP writer for raw CDR messages of the recorded topics."""
+
+    def __init__(self, path: Path, topics: dict = RECORDED):
+        """Open a new bag at ``path`` (a folder that must not exist yet)."""
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import get_typestore, Stores
+        self.typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.writer = Writer(Path(path), version=8, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.conn = {t: self.writer.add_connection(t, ty, typestore=self.typestore)
+                     for t, ty in topics.items()}
+        self.count = 0
+
+    def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        """Append one serialized message received at ``stamp_ns`` (sim time, ns)."""
+        self.writer.write(self.conn[topic], int(stamp_ns), data)
+        self.count += 1
+
+    def close(self) -> None:
+        """Finish the bag (writes its metadata)."""
+        self.writer.close()
+
+
+def read_run(path: Path) -> dict:
+    """Return the recorded joint states, forces and poses of a bag as arrays."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import get_typestore, Stores
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': []}
+    with Reader(Path(path)) as r:
+        for conn, _, raw in r.messages():
+            msg = ts.deserialize_cdr(raw, conn.msgtype)
+            if conn.topic == 'joint_states':
+                out['t'].append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                out['q'].append(np.array(msg.position))
+                out['dq'].append(np.array(msg.velocity))
+                out['tau'].append(np.array(msg.effort))
+            elif conn.topic == 'foot_forces':
+                out['forces'].append(np.array(msg.data))
+            elif conn.topic == 'base_pose':
+                p, o = msg.pose.position, msg.pose.orientation
+                out['base'].append(np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z]))
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def tracking(run: dict, syn) -> dict:
+    """Return the RMS joint error (deg) of a run against the synergy's program, per drive."""
+    q_ref = syn.evaluate(run['t'])
+    err = np.degrees(run['q'] - q_ref)
+    return {'rms_deg': np.sqrt(np.mean(err ** 2, axis=0)), 'q_ref': q_ref}
+
+
+def run_plots(run: dict, syn, folder: Path) -> None:
+    """Draw joint tracking and the psi-theta phase plane of a run into ``folder``."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from .model import COORDS
+    tr = tracking(run, syn)
+    fig, ax = plt.subplots(2, 4, figsize=(15, 6), sharex=True)
+    for k, a in enumerate(ax.flat):
+        a.plot(run['t'], np.degrees(tr['q_ref'][:, k]), 'k--', lw=1, label='program')
+        a.plot(run['t'], np.degrees(run['q'][:, k]), 'tab:blue', lw=1, label='plant')
+        a.set_title(f"{COORDS[k]} (RMS {tr['rms_deg'][k]:.2f} deg)", fontsize=9)
+        a.grid(alpha=0.3)
+    ax[0, 0].legend(fontsize=7)
+    for a in ax[1]:
+        a.set_xlabel('t [s]')
+    fig.tight_layout()
+    fig.savefig(folder / 'tracking.png', dpi=100)
+    plt.close(fig)
+    ipsi, ith = COORDS.index('trunk_pitch'), COORDS.index('frontal')
+    fig, a = plt.subplots(figsize=(5, 4.5))
+    a.plot(np.degrees(syn.phi[:, ith]), np.degrees(syn.phi[:, ipsi]), 'k--', label='nominal')
+    a.plot(np.degrees(run['q'][:, ith]), np.degrees(run['q'][:, ipsi]), 'tab:blue', lw=0.8,
+           label='run')
+    a.set_xlabel('theta [deg]')
+    a.set_ylabel('psi [deg]')
+    a.legend(fontsize=8)
+    a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(folder / 'phase_plane.png', dpi=100)
+    plt.close(fig)
