@@ -135,7 +135,28 @@ def run_processes(cfg: dict, log=print) -> int:
                 p.kill()
 
 
-def run_composed(cfg: dict, log=print) -> dict:
+def make_recorder(context_kwargs: dict, bag_path: Path):
+    """Return a node that writes every RECORDED topic, raw, to an MCAP bag on sim time."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    import importlib
+
+    from .nodes.common import QOS_CONTROL
+    from .recording import BagWriter, RECORDED
+
+    node = Node('recorder', parameter_overrides=[Parameter('use_sim_time', value=True)],
+                **context_kwargs)
+    node.bag = BagWriter(bag_path)
+    for topic, ty in RECORDED.items():
+        def cb(data, topic=topic):
+            node.bag.write(topic, node.get_clock().now().nanoseconds, data)
+        pkg, _, name = ty.split('/')
+        msg_type = getattr(importlib.import_module(f'{pkg}.msg'), name)
+        node.create_subscription(msg_type, topic, cb, QOS_CONTROL, raw=True)
+    return node
+
+
+def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
     """Run every node in this process under one executor until the plant's duration."""
     import importlib
 
@@ -154,6 +175,9 @@ def run_composed(cfg: dict, log=print) -> dict:
             remap = ['--ros-args', '-r', f'__node:={name}']
             nodes.append(k(parameter_overrides=over, cli_args=remap))
         plant = nodes[0]
+        recorder = make_recorder({}, bag_path) if bag_path is not None else None
+        if recorder is not None:
+            nodes.append(recorder)
         ex = Executor()
         for n in nodes:
             ex.add_node(n)
@@ -173,6 +197,8 @@ def run_composed(cfg: dict, log=print) -> dict:
                 'executor': Executor.__name__}
     finally:
         for n in nodes:
+            if hasattr(n, 'bag'):
+                n.bag.close()
             n.destroy_node()
         rclpy.try_shutdown()
 
@@ -205,8 +231,16 @@ def main(argv=None) -> int:
         (out / 'summary.json').write_text(json.dumps({'mode': 'processes', 'status': status,
                                                       'config': cfg}, indent=2))
         return status
-    res = run_composed(cfg)
+    bag = out / 'bag' if cfg['bag'] else None
+    res = run_composed(cfg, bag_path=bag)
     res['config'] = cfg
+    if bag is not None:
+        from .recording import read_run, run_plots, tracking
+        syn = Synergy.load(cfg['synergy_file'])
+        run = read_run(bag)
+        if len(run['t']):
+            res['rms_joint_error_deg'] = dict(zip(COORDS, tracking(run, syn)['rms_deg'].tolist()))
+            run_plots(run, syn, out)
     (out / 'summary.json').write_text(json.dumps(res, indent=2, default=float))
     print(f"launch_graph: {res['sim_time']:.2f} s walked in {res['wall_s']:.1f} s "
           f"({res['real_time_factor']:.2f}x real time), fallen = {res['fallen']} -> {out}")
