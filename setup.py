@@ -26,6 +26,7 @@ ENTRY_POINTS = [
     'function_generator = biped_control.nodes.function_generator:main',
     'load_feedforward = biped_control.nodes.load_feedforward:main',
     'joint_servo = biped_control.nodes.joint_servo:main',
+    'plant_simulator = biped_control.nodes.plant_simulator:main',
 ]
 
 setup(

@@ -1,0 +1,288 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""plant_simulator: the MuJoCo biped of Fig. 18 (biped_control.plant.Plant) as a node.
+
+The plant starts in the synergy's pose at phase 0 (Plant.reset_from_synergy) and advances
+``control_period / timestep`` physics steps per control tick, holding the drive torques over
+the tick.  It is the source of the sim time: tick k is at t_k = k * control_period, published
+on ``/clock`` (when ``publish_clock``) and as the stamp of every message of the tick.
+
+Modes
+    lockstep (default): after publishing tick k the plant waits until, for every one of the 8
+    drives (model.COORDS), a command stamped t_k has arrived on ``joint_commands``; then it
+    steps once and publishes tick k+1.  Commands with another stamp are stale (ignored and
+    counted).  Until the first full set arrives, tick 0 is re-published every 0.5 s of wall
+    time, so that late-joining servos catch it.  The same command sequence gives the same
+    states (MuJoCo's step is deterministic; nothing depends on wall time).
+    realtime: a wall-clock timer at ``control_period`` steps the plant with the newest command
+    of each drive (zero torque before its first), without waiting.
+
+Per tick it publishes, in this order: ``/clock`` (rosgraph_msgs/Clock), ``foot_forces``
+(std_msgs/Float64MultiArray: the six transducer forces [l_A, l_B, l_C, r_A, r_B, r_C] in N of
+Fig. 9, the touch sensors; on level ground the normal force is the vertical one), ``imu``
+(sensor_msgs/Imu, frame ``imu``: trunk orientation, gyro, accelerometer), ``base_pose``
+(geometry_msgs/PoseStamped, frame ``world``: the pelvis) and last ``joint_states``
+(sensor_msgs/JointState: the 8 internal coordinates, their rates, and as effort the torques
+applied during the previous tick), all with QOS_CONTROL.
+
+Subscribes ``joint_commands`` (sensor_msgs/JointState: name = the drives, effort = torques,
+stamp = the tick answered) and ``push`` (geometry_msgs/WrenchStamped: wrench.force [N, world]
+applied at the CoM of the body named in header.frame_id for ``push_duration``).  Bad messages
+(unknown names, NaN or inf, mismatched lengths, unknown bodies) are rejected and counted.
+When the biped falls (Plant.fallen) it warns once and keeps stepping.
+
+Run: ``ros2 run biped_control plant_simulator --ros-args
+-p synergy_file:=out/synergy/level/synergy.npz``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+import mujoco
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from ..model import BipedModel, COORDS
+from ..plant import Plant, TRANSDUCER_ORDER
+from ..synergy import Synergy
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node
+
+PARAMS = (
+    ParameterSpec('synergy_file', '', 'synergy.npz: the plant starts in its pose at phase 0',
+                  read_only=True),
+    ParameterSpec('control_period', 0.002, 'control tick (s), an integer multiple of the '
+                  'model timestep', lo=1e-4, hi=0.1, read_only=True),
+    ParameterSpec('mode', 'lockstep', 'lockstep: step when all 8 commands of the tick are in; '
+                  'realtime: step on a wall-clock timer', read_only=True,
+                  choices=('lockstep', 'realtime')),
+    ParameterSpec('duration', 0.0, 'sim time (s) after which the plant stops stepping; '
+                  '0 = forever', lo=0.0, hi=1e9),
+    ParameterSpec('push_duration', 0.1, 'how long (s) a push on topic push lasts',
+                  lo=0.0, hi=100.0),
+    ParameterSpec('publish_clock', True, 'publish the sim time on /clock'),
+)
+
+#: Wall time (s) between re-publications of tick 0 while lockstep waits for its first commands.
+KICK_PERIOD = 0.5
+
+
+def _stamp_ns(msg) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+class PlantSimulator(BipedNode):
+    """Simulate the biped; publish its sensors per tick; take torques and pushes."""
+
+    def __init__(self, **kwargs):
+        """Declare the parameters, build the plant in the synergy's pose, start the timers."""
+        super().__init__('plant_simulator', PARAMS, **kwargs)
+        self.bm = BipedModel()
+        self.plant = Plant(self.bm)
+        ts = self.plant.timestep
+        period = self.p['control_period']
+        ratio = period / ts
+        self.n_sub = int(round(ratio))
+        if self.n_sub < 1 or abs(ratio - self.n_sub) > 1e-6:
+            raise ValueError(f'parameter control_period = {period} s must be an integer '
+                             f'multiple of the model timestep {ts} s')
+        self.period_ns = int(round(period * 1e9))
+        if not self.p['synergy_file']:
+            raise ValueError('parameter synergy_file is required')
+        self.synergy = Synergy.load(self.p['synergy_file'])
+        self.reset_info = info = self.plant.reset_from_synergy(self.synergy, t=0.0)
+        self.index = {n: k for k, n in enumerate(COORDS)}
+        self.tick = 0
+        self.applied = np.asarray(info['loads'], dtype=float).copy()   # effort of tick 0
+        self.pending: dict[str, float] = {}        # lockstep: commands of the current tick
+        self.newest = np.zeros(len(COORDS))         # realtime: newest torque per drive
+        self.newest_ns = np.full(len(COORDS), -1, dtype=np.int64)
+        self.started = False                        # a full command set has arrived
+        self.finished = False
+        self.fell = False
+        self.counters.update(stale_commands=0, pushes=0)
+        self.pub_clock = self.create_publisher(ClockMsg, '/clock', QOS_CONTROL)
+        self.pub_forces = self.create_publisher(Float64MultiArray, 'foot_forces', QOS_CONTROL)
+        self.pub_imu = self.create_publisher(Imu, 'imu', QOS_CONTROL)
+        self.pub_pose = self.create_publisher(PoseStamped, 'base_pose', QOS_CONTROL)
+        self.pub_state = self.create_publisher(JointState, 'joint_states', QOS_CONTROL)
+        self.create_subscription(JointState, 'joint_commands', self.on_command, QOS_CONTROL)
+        self.create_subscription(WrenchStamped, 'push', self.on_push, QOS_CONTROL)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._first = self.create_timer(0.01, self._on_first, clock=wall)
+        if self.p['mode'] == 'lockstep':
+            self._kick = self.create_timer(KICK_PERIOD, self._on_kick, clock=wall)
+        else:
+            self._kick = None
+            self._rt = self.create_timer(period, self._on_realtime, clock=wall, autostart=False)
+        self.create_timer(1.0, self._diagnostics, clock=wall)
+        self.get_logger().info(
+            f"{self.p['mode']}: {self.synergy.meta['gait']} S = {self.synergy.meta['S']:g}, "
+            f'T = {self.synergy.period:g} s, tick {period:g} s = {self.n_sub} x {ts:g} s')
+
+    # ------------------------------------------------------------------ time
+    @property
+    def sim_time(self) -> float:
+        """Return the sim time [s] of the current tick."""
+        return self.tick * self.period_ns * 1e-9
+
+    def _stamp(self):
+        ns = self.tick * self.period_ns
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    # ------------------------------------------------------------------ output
+    def publish_tick(self) -> None:
+        """Publish the current tick's state: /clock, foot_forces, imu, base_pose, joint_states."""
+        stamp = self._stamp()
+        pl = self.plant
+        if self.p['publish_clock']:
+            self.pub_clock.publish(ClockMsg(clock=stamp))
+        f = pl.transducer_forces()
+        ff = Float64MultiArray(data=[float(v) for v in f])
+        ff.layout.dim = [MultiArrayDimension(label=','.join(TRANSDUCER_ORDER), size=6,
+                                             stride=6)]
+        self.pub_forces.publish(ff)
+        gyro, acc, quat = pl.imu()
+        imu = Imu()
+        imu.header.stamp, imu.header.frame_id = stamp, 'imu'
+        o = imu.orientation
+        o.w, o.x, o.y, o.z = (float(v) for v in quat)
+        av, la = imu.angular_velocity, imu.linear_acceleration
+        av.x, av.y, av.z = (float(v) for v in gyro)
+        la.x, la.y, la.z = (float(v) for v in acc)
+        self.pub_imu.publish(imu)
+        pos, bq = pl.base_pose()
+        ps = PoseStamped()
+        ps.header.stamp, ps.header.frame_id = stamp, 'world'
+        ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in pos)
+        q = ps.pose.orientation
+        q.w, q.x, q.y, q.z = (float(v) for v in bq)
+        self.pub_pose.publish(ps)
+        qc, dq = pl.joint_state()
+        js = JointState(name=list(COORDS), position=[float(v) for v in qc],
+                        velocity=[float(v) for v in dq],
+                        effort=[float(v) for v in self.applied])
+        js.header.stamp = stamp
+        self.pub_state.publish(js)
+
+    # ------------------------------------------------------------------ stepping
+    def advance(self, torques: np.ndarray) -> bool:
+        """Step the plant one tick with ``torques`` (COORDS order); return False when done."""
+        if self.finished:
+            return False
+        d = self.p['duration']
+        if d > 0.0 and (self.tick + 1) * self.period_ns > int(round(d * 1e9)):
+            self.finished = True
+            self.get_logger().info(f'duration {d:g} s reached at tick {self.tick}: '
+                                   'stopped stepping')
+            return False
+        self.plant.step(torques, self.n_sub)
+        self.applied = np.array(torques, dtype=float)
+        self.tick += 1
+        if not self.fell and self.plant.fallen():
+            self.fell = True
+            self.get_logger().warning(f'the biped has fallen at t = {self.sim_time:.3f} s '
+                                      '(pelvis low or trunk tilted over 45 deg); '
+                                      'still stepping')
+        return True
+
+    def _on_first(self) -> None:
+        self._first.cancel()
+        self.publish_tick()
+        if self.p['mode'] == 'realtime':
+            self._rt.reset()
+
+    def _on_kick(self) -> None:
+        if self.started or self.tick > 0:
+            self._kick.cancel()
+            return
+        self.publish_tick()
+
+    def _on_realtime(self) -> None:
+        if self.advance(self.newest):
+            self.publish_tick()
+
+    # ------------------------------------------------------------------ input
+    def on_command(self, msg: JointState) -> None:
+        """Take one servo's torque; in lockstep step once all 8 of the tick are in."""
+        names = list(msg.name)
+        if not names:
+            return self.reject('joint_commands: no drive named')
+        unknown = [n for n in names if n not in self.index]
+        if unknown:
+            return self.reject(f'joint_commands: unknown drive(s) {unknown}')
+        if len(msg.effort) != len(names):
+            return self.reject(f'joint_commands: {len(names)} names but {len(msg.effort)} '
+                               'efforts')
+        if not all(math.isfinite(v) for v in msg.effort):
+            return self.reject('joint_commands: NaN or inf effort')
+        ns = _stamp_ns(msg)
+        if self.p['mode'] == 'realtime':
+            for n, v in zip(names, msg.effort):
+                k = self.index[n]
+                if ns < self.newest_ns[k]:
+                    self.counters['stale_commands'] += 1
+                    continue
+                self.newest[k], self.newest_ns[k] = float(v), ns
+            return
+        if ns != self.tick * self.period_ns:
+            self.counters['stale_commands'] += 1
+            return
+        for n, v in zip(names, msg.effort):
+            self.pending[n] = float(v)
+        if len(self.pending) == len(COORDS) and not self.finished:
+            tq = np.array([self.pending[n] for n in COORDS])
+            self.pending = {}
+            self.started = True
+            if self.advance(tq):
+                self.publish_tick()
+
+    def on_push(self, msg: WrenchStamped) -> None:
+        """Apply the push's force to the named body for push_duration."""
+        body = msg.header.frame_id
+        bid = mujoco.mj_name2id(self.plant.model, mujoco.mjtObj.mjOBJ_BODY, body)
+        if bid <= 0:
+            return self.reject(f'push: no body {body!r} in the model')
+        f = msg.wrench.force
+        force = np.array([f.x, f.y, f.z], dtype=float)
+        if not np.all(np.isfinite(force)):
+            return self.reject('push: NaN or inf force')
+        self.plant.push(body, force, self.p['push_duration'])
+        self.counters['pushes'] += 1
+        self.get_logger().info(f'push {force.tolist()} N on {body} for '
+                               f"{self.p['push_duration']:g} s at t = {self.sim_time:.3f} s")
+
+    def _diagnostics(self) -> None:
+        level, message = DiagnosticStatus.OK, 'ok'
+        if self.fell:
+            level, message = DiagnosticStatus.WARN, 'the biped has fallen'
+        self.publish_diagnostics(level, message, values={
+            'ticks': self.tick, 'sim_time': f'{self.sim_time:.6f}', 'fallen': self.fell,
+            'finished': self.finished, 'mode': self.p['mode']})
+
+
+def main(args=None) -> int:
+    """Run the plant_simulator node."""
+    return run_node(PlantSimulator, args, __doc__, PARAMS)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,220 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""plant_simulator in a real rclpy graph: lock-step ticks, bad input, determinism, exit codes."""
+
+import os
+import subprocess
+import sys
+import time
+
+from geometry_msgs.msg import WrenchStamped
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from biped_control.model import COORDS
+from biped_control.nodes.common import QOS_CONTROL
+from biped_control.nodes.plant_simulator import PlantSimulator
+from biped_control.synergy import Synergy
+
+pytestmark = pytest.mark.ros
+
+PERIOD_NS = 2_000_000
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class FakeServos(Node):
+    """Answer every joint_states with the 8 drives' commands stamped with its tick."""
+
+    def __init__(self, context, torques):
+        """Subscribe to the plant's outputs; ``torques(tick_ns)`` gives the 8 torques."""
+        super().__init__('fake_servos', context=context)
+        self.torques = torques
+        self.answer = len(COORDS)          # how many of the 8 drives answer
+        self.states, self.clocks, self.forces = [], [], []
+        self.cmd = self.create_publisher(JointState, 'joint_commands', QOS_CONTROL)
+        self.push = self.create_publisher(WrenchStamped, 'push', QOS_CONTROL)
+        self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
+        self.create_subscription(Clock, '/clock', self.clocks.append, QOS_CONTROL)
+        self.create_subscription(Float64MultiArray, 'foot_forces', self.forces.append,
+                                 QOS_CONTROL)
+
+    def command(self, drive, torque, stamp):
+        """Publish one servo's command."""
+        m = JointState(name=[drive], effort=[float(torque)])
+        m.header.stamp = stamp
+        self.cmd.publish(m)
+
+    def on_state(self, msg):
+        """Play the servos: one command per drive, stamped with the tick."""
+        self.states.append(msg)
+        tq = self.torques(_ns(msg.header.stamp))
+        for k in range(self.answer):
+            self.command(COORDS[k], tq[k], msg.header.stamp)
+
+
+def _graph(ctx, synergy_file, torques, **params):
+    over = [Parameter('synergy_file', value=str(synergy_file))]
+    over += [Parameter(k, value=v) for k, v in params.items()]
+    plant = PlantSimulator(context=ctx, parameter_overrides=over)
+    probe = FakeServos(ctx, torques)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(plant)
+    ex.add_node(probe)
+    return plant, probe, ex
+
+
+def test_lockstep_advances_tick_by_tick(rclpy_context, synergy_file, spin_until):
+    """Stamps step by control_period, /clock equals them, weight on the feet, 7 of 8 waits."""
+    syn = Synergy.load(synergy_file)
+    loads = np.asarray(syn.loads[0], dtype=float)
+    plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: loads)
+    assert spin_until(ex, lambda: len(probe.states) >= 1)
+    t0 = time.monotonic()
+    n = 300
+    assert spin_until(ex, lambda: len(probe.states) >= n + 1)
+    rate = n / (time.monotonic() - t0)
+    print(f'lockstep: {rate:.0f} ticks/s')
+    stamps = sorted({_ns(m.header.stamp) for m in probe.states})
+    assert stamps[0] == 0
+    assert np.all(np.diff(stamps) == PERIOD_NS)
+    assert list(probe.states[0].name) == list(COORDS)
+    np.testing.assert_allclose(probe.states[1].effort, loads)
+    last = stamps[-1]
+    assert spin_until(ex, lambda: any(_ns(c.clock) == last for c in probe.clocks))
+    clocks = {_ns(c.clock) for c in probe.clocks}
+    assert clocks <= set(stamps) | {last + PERIOD_NS} and len(clocks) >= 0.9 * len(stamps)
+    f0 = probe.forces[0]
+    assert f0.layout.dim[0].label == 'l_A,l_B,l_C,r_A,r_B,r_C'
+    assert f0.layout.dim[0].size == 6 and len(f0.data) == 6
+    # at phase 0 the synergy's body accelerates upwards: the feet carry not the weight m g
+    # (687 N) but the vertical ground reaction of its inverse dynamics (847 N for 'level')
+    fz = float(plant.reset_info['ground_force'][2])
+    assert fz > 0.5 * plant.bm.total_mass * 9.81
+    assert sum(f0.data) == pytest.approx(fz, rel=0.2)
+    # only 7 of the 8 servos answer: the plant waits
+    probe.answer = 7
+    seen = len(probe.states)
+    assert spin_until(ex, lambda: len(probe.states) > seen)
+    tick = plant.tick
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.02)
+    assert plant.tick == tick and len(probe.states) == seen + 1
+    # the eighth arrives: the plant steps
+    probe.answer = 8
+    last = probe.states[-1].header.stamp
+    probe.command(COORDS[7], loads[7], last)
+    assert spin_until(ex, lambda: plant.tick == tick + 1)
+    assert spin_until(ex, lambda: _ns(probe.states[-1].header.stamp) == _ns(last) + PERIOD_NS)
+    plant.destroy_node()
+    probe.destroy_node()
+
+
+def test_bad_input_is_rejected_and_counted(rclpy_context, synergy_file, spin_until):
+    """NaN, an unknown drive, a length mismatch, an unknown body: counted; stale: counted."""
+    plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: np.zeros(8))
+    probe.answer = 0
+    assert spin_until(ex, lambda: len(probe.states) >= 1)
+    stamp = probe.states[0].header.stamp
+    m = JointState(name=['l_knee'], effort=[float('nan')])
+    m.header.stamp = stamp
+    probe.cmd.publish(m)
+    m = JointState(name=['l_elbow'], effort=[1.0])
+    m.header.stamp = stamp
+    probe.cmd.publish(m)
+    m = JointState(name=['l_knee', 'r_knee'], effort=[1.0])
+    m.header.stamp = stamp
+    probe.cmd.publish(m)
+    w = WrenchStamped()
+    w.header.frame_id = 'tail'
+    w.wrench.force.x = 10.0
+    probe.push.publish(w)
+    m = JointState(name=['l_knee'], effort=[1.0])
+    m.header.stamp.sec = 7                       # not the tick the plant waits for
+    probe.cmd.publish(m)
+    assert spin_until(ex, lambda: plant.counters['rejected_messages'] >= 4
+                      and plant.counters['stale_commands'] >= 1)
+    assert plant.counters['rejected_messages'] == 4 and plant.tick == 0
+    # the node keeps running: a good push and a full command set advance it
+    w.header.frame_id = 'trunk'
+    probe.push.publish(w)
+    assert spin_until(ex, lambda: plant.counters['pushes'] == 1)
+    probe.answer = 8
+    for k, d in enumerate(COORDS):
+        probe.command(d, 0.0, stamp)
+    assert spin_until(ex, lambda: plant.tick >= 3)
+    plant.destroy_node()
+    probe.destroy_node()
+
+
+def _run(ctx, synergy_file, spin_until, n):
+    syn = Synergy.load(synergy_file)
+    loads = np.asarray(syn.loads[0], dtype=float)
+
+    def torques(ns):
+        k = ns // PERIOD_NS
+        return loads + 2.0 * np.sin(0.1 * k + np.arange(8))
+    plant, probe, ex = _graph(ctx, synergy_file, torques)
+    assert spin_until(ex, lambda: len({_ns(m.header.stamp) for m in probe.states}) >= n)
+    by_stamp = {}
+    for m in probe.states:
+        by_stamp.setdefault(_ns(m.header.stamp), (list(m.position), list(m.velocity),
+                                                  list(m.effort)))
+    plant.destroy_node()
+    probe.destroy_node()
+    return [by_stamp[k * PERIOD_NS] for k in range(n)]
+
+
+def test_same_commands_give_the_same_states(rclpy_context, synergy_file, spin_until):
+    """Two runs of N ticks with the same command sequence give identical joint_states."""
+    a = _run(rclpy_context, synergy_file, spin_until, 100)
+    b = _run(rclpy_context, synergy_file, spin_until, 100)
+    assert a == b
+    assert a[0][0] != a[-1][0]                  # it did move
+
+
+def test_realtime_steps_on_its_own_until_duration(rclpy_context, synergy_file, spin_until):
+    """Realtime mode steps without commands (zero torque) and stops at duration."""
+    plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: np.zeros(8),
+                              mode='realtime', duration=0.02)
+    probe.answer = 0
+    assert spin_until(ex, lambda: plant.finished)
+    assert plant.tick == 10
+    assert spin_until(ex, lambda: len(probe.states) >= 11)
+    assert list(probe.states[-1].effort) == [0.0] * 8
+    plant.destroy_node()
+    probe.destroy_node()
+
+
+def test_executable_help_and_bad_parameter(synergy_file):
+    """--help exits 0; a control_period that is no multiple of the timestep exits 2."""
+    cmd = [sys.executable, '-m', 'biped_control.nodes.plant_simulator']
+    r = subprocess.run(cmd + ['--help'], capture_output=True, text=True, timeout=60,
+                       env=dict(os.environ))
+    assert r.returncode == 0 and 'control_period' in r.stdout and 'lockstep' in r.stdout
+    r = subprocess.run(cmd + ['--ros-args', '-p', f'synergy_file:={synergy_file}',
+                              '-p', 'control_period:=0.0015'],
+                       capture_output=True, text=True, timeout=60, env=dict(os.environ))
+    assert r.returncode == 2, r.stderr
+    assert 'integer multiple of the model timestep' in r.stderr and 'Traceback' not in r.stderr
