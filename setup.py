@@ -27,6 +27,8 @@ ENTRY_POINTS = [
     'load_feedforward = biped_control.nodes.load_feedforward:main',
     'joint_servo = biped_control.nodes.joint_servo:main',
     'plant_simulator = biped_control.nodes.plant_simulator:main',
+    'transducer_feedback = biped_control.nodes.transducer_feedback:main',
+    'compensator = biped_control.nodes.compensator:main',
 ]
 
 setup(

@@ -1,0 +1,190 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""compensator: the compensating-moment block of Fig. 18 (eqs. 19-30, fed by eqs. 35-39).
+
+Each ``joint_states`` message is one control tick; at its gait time ``t - t0`` (clamped at 0)
+the node publishes the compensating moments dM of the 8 drives (COORDS order), computed by the
+reference loop's classes (biped_control.control_loop):
+
+* ``mode = gyro``: :meth:`GyroCompensation.moments` (eqs. 19-30) with the measured joint
+  angles and rates and the anchor foot's tipping from the newest ``imu`` (trunk orientation,
+  gyro in the IMU site frame, as :meth:`biped_control.plant.Plant.imu`);
+* ``mode = transducer``: the newest ``transducer_feedback`` (dpsi'', dtheta'' of eqs. 37-39)
+  through eq. 30, :meth:`Compensator.moments_from_increments` with ``gain = -1`` (the moments
+  that cancel the measured increments), as :class:`TransducerCompensation` does; zero while
+  a pad of the anchor foot is unloaded (the method then does not hold);
+* ``mode = auto``: the transducer path while the transducer block reports all pads of the
+  anchor loaded, the gyro path otherwise ("at some greater perturbation, when the foot starts
+  to separate from the support, the gyroscope version finds its application").
+
+``enabled = false`` publishes zeros.  Without an IMU reading (gyro path) or a transducer
+reading (transducer path) the node publishes zeros and counts the tick (``imu_missing``,
+``feedback_missing``).
+
+Timing: ``transducer_feedback`` carries no stamp and is itself computed on ``joint_states``,
+so the compensator uses the newest feedback it has, normally the previous tick's: a one-tick
+lag on the transducer path unless the graph waits for the feedback before the tick.  The
+servos likewise use the newest dM they have.
+
+Topics: subscribes ``joint_states`` (sensor_msgs/JointState), ``imu`` (sensor_msgs/Imu),
+``transducer_feedback`` (std_msgs/Float64MultiArray, see transducer_feedback); publishes
+``compensation`` (sensor_msgs/JointState: name = COORDS, effort = dM [N m], header.stamp =
+the tick's stamp).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
+
+from ..control_loop import CompensationParams, FunctionGenerators, GyroCompensation
+from ..model import COORDS
+from ..synergy import Synergy
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node
+from .transducer_feedback import check_joint_states, FEEDBACK_FIELDS, stamp_seconds
+
+_DEFAULT = CompensationParams()
+MODES = ('gyro', 'transducer', 'auto')
+
+PARAMS = (
+    ParameterSpec('synergy_file', '', 'synergy.npz (ideal synergy, A(t) of eq. 28, B of 25)',
+                  read_only=True),
+    ParameterSpec('mode', 'auto', 'which compensation path', choices=MODES),
+    ParameterSpec('c0', _DEFAULT.c0, 'eq. 19 weight of the angle deviation (1/s^2 units)',
+                  lo=0.0, hi=1e6, read_only=True),
+    ParameterSpec('c1', _DEFAULT.c1, 'eq. 19 weight of the rate deviation (1/s units)',
+                  lo=0.0, hi=1e6, read_only=True),
+    ParameterSpec('c2', _DEFAULT.c2, 'eq. 19 weight of the acceleration deviation',
+                  lo=0.0, hi=1e6, read_only=True),
+    ParameterSpec('tau', _DEFAULT.tau, 'interval (s) of eq. 21 after which J vanishes',
+                  lo=1e-4, hi=10.0, read_only=True),
+    ParameterSpec('enabled', True, 'publish dM (false: zeros)'),
+    ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
+                  lo=0.0, hi=1e9),
+)
+
+_LOADED = FEEDBACK_FIELDS.index('all_loaded')
+_DDPSI = FEEDBACK_FIELDS.index('ddpsi')
+_DDTHETA = FEEDBACK_FIELDS.index('ddtheta')
+
+
+class CompensatorNode(BipedNode):
+    """Publish the compensating moments dM per tick (gyro, transducer or automatic path)."""
+
+    def __init__(self, **kwargs):
+        """Declare the parameters, build the reference compensation, subscribe and publish."""
+        super().__init__('compensator', PARAMS, **kwargs)
+        if not self.p['synergy_file']:
+            raise ValueError('parameter synergy_file is required')
+        syn = Synergy.load(self.p['synergy_file'])
+        self.params = CompensationParams(c0=self.p['c0'], c1=self.p['c1'], c2=self.p['c2'],
+                                         tau=self.p['tau'])
+        self.gyro = GyroCompensation(syn, self.params)     # ValueError on a bad eq. 24
+        self.fg = FunctionGenerators(syn, 0.0)
+        self.imu = None            # (gyro (3,), quaternion w x y z (4,))
+        self.feedback = None       # the seven FEEDBACK_FIELDS values
+        self.ticks = 0
+        self.path = 'none'
+        self.dM = np.zeros(len(COORDS))
+        self.counters.update(imu_missing=0, feedback_missing=0, gyro_ticks=0,
+                             transducer_ticks=0, zero_ticks=0)
+        self.pub = self.create_publisher(JointState, 'compensation', QOS_CONTROL)
+        self.create_subscription(Imu, 'imu', self.on_imu, QOS_CONTROL)
+        self.create_subscription(Float64MultiArray, 'transducer_feedback', self.on_feedback,
+                                 QOS_CONTROL)
+        self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
+        self.create_timer(1.0, lambda: self.publish_diagnostics(values={
+            'ticks': self.ticks, 'path': self.path, 'mode': self.p['mode'],
+            'max_abs_dM': f'{float(np.max(np.abs(self.dM))):.6g}'}))
+
+    def on_imu(self, msg: Imu) -> None:
+        """Keep the newest gyro rate and trunk orientation."""
+        o, w = msg.orientation, msg.angular_velocity
+        quat = np.array([o.w, o.x, o.y, o.z], float)
+        gyro = np.array([w.x, w.y, w.z], float)
+        if not (np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro))):
+            return self.reject('imu: NaN or inf')
+        n = float(np.linalg.norm(quat))
+        if abs(n - 1.0) > 1e-3:
+            return self.reject(f'imu: orientation is not a unit quaternion (|q| = {n:.3g})')
+        self.imu = (gyro, quat / n)
+
+    def on_feedback(self, msg: Float64MultiArray) -> None:
+        """Keep the newest transducer feedback."""
+        v = np.asarray(msg.data, float)
+        if v.shape != (len(FEEDBACK_FIELDS),):
+            return self.reject(f'transducer_feedback: {v.size} values, expected '
+                               f'{len(FEEDBACK_FIELDS)}')
+        if not np.all(np.isfinite(v)) or v[_LOADED] not in (0.0, 1.0):
+            return self.reject('transducer_feedback: NaN, inf or all_loaded not 0/1')
+        self.feedback = v
+
+    def choose_path(self) -> str:
+        """Return the path of this tick: 'gyro', 'transducer' or 'none' (zero dM)."""
+        mode = self.p['mode']
+        if not self.p['enabled']:
+            return 'none'
+        loaded = self.feedback is not None and self.feedback[_LOADED] == 1.0
+        if mode == 'transducer' or (mode == 'auto' and loaded):
+            if self.feedback is None:
+                self.counters['feedback_missing'] += 1
+                return 'none'
+            return 'transducer' if loaded else 'none'
+        if self.imu is None:
+            self.counters['imu_missing'] += 1
+            return 'none'
+        return 'gyro'
+
+    def compute(self, t: float, q: np.ndarray, dq: np.ndarray, path: str) -> np.ndarray:
+        """Return dM (8,) at clock time ``t`` on ``path`` with the newest sensor data."""
+        tg = max(t - self.p['t0'], 0.0)
+        anchor = self.fg.anchor(tg)
+        if path == 'gyro':
+            gyro, quat = self.imu
+            return self.gyro.moments(tg, anchor, q, dq, gyro, quat, self.fg, tg)
+        if path == 'transducer':
+            comp = self.gyro.comp[anchor]
+            return self.params.gain * comp.moments_from_increments(
+                float(self.feedback[_DDPSI]), float(self.feedback[_DDTHETA]), t=tg, gain=-1.0)
+        return np.zeros(len(COORDS))
+
+    def on_state(self, msg: JointState) -> None:
+        """One control tick: publish dM stamped with the tick."""
+        checked = check_joint_states(msg)
+        if isinstance(checked, str):
+            return self.reject(checked)
+        q, dq = checked
+        path = self.choose_path()
+        dM = self.compute(stamp_seconds(msg), q, dq, path)
+        if not np.all(np.isfinite(dM)):
+            self.reject('computed dM is not finite; published zeros')
+            dM, path = np.zeros(len(COORDS)), 'none'
+        self.path = path
+        self.counters[f'{path}_ticks' if path != 'none' else 'zero_ticks'] += 1
+        self.ticks += 1
+        self.dM = dM
+        out = JointState(name=list(COORDS), effort=[float(v) for v in dM])
+        out.header.stamp = msg.header.stamp
+        self.pub.publish(out)
+
+
+def main(args=None) -> int:
+    """Run the compensator node."""
+    return run_node(CompensatorNode, args, __doc__, PARAMS)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,216 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""transducer_feedback: the pressure-transducer block of Fig. 18 (eqs. 35-39).
+
+Each ``joint_states`` message is one control tick.  At its gait time ``t - t0`` (clamped at 0,
+as the function generators hold the first pose before the gait starts) the synergy names the
+anchor foot and the nominal point p of the ZMP law (relative to the anchor's sole point N).
+From the newest ``foot_forces`` of that foot's three pads (F_Az, F_Bz, F_Cz):
+
+* ``M_x, M_y``: eq. 35 about p (:func:`biped_control.transducer.moments_from_forces`), pads
+  at their nominal positions in the foot frame: A (-d1, 0), B (d2, s), C (d2, -s).  The other
+  foot's three pads count too, placed at that foot's nominal sole point of the synergy (flat,
+  unyawed): in single support their forces vanish and this is eq. 35 of the anchor foot
+  alone; in double support the ZMP law's point lies between the feet (up to 0.4 m from the
+  anchor's N at heel strike), where the anchor's forces alone would give no meaningful
+  moment.  This is what :class:`biped_control.control_loop.TransducerCompensation` does with
+  the measured pad positions (the topic contract carries only the six forces);
+* ``dM_x, dM_y``: the increments against the nominal regime
+  (:func:`biped_control.transducer.increments`); the nominal forces are those of the
+  synergy's ground reaction, ``alpha`` of the weight on the anchor and the rest on the other
+  foot, with the resultant at p, so the nominal moments about p vanish and ``dM = M``
+  ("in the nominal regime reduce to zero");
+* ``dpsi'', dtheta''``: eqs. 37-39 with Delta_1 corrected
+  (:func:`biped_control.transducer.solve_increments`) and the 2x2 coefficients precomputed
+  along the synergy by :class:`TransducerCompensation` (about the ZMP law);
+* whether all three pads of the anchor carry at least ``threshold`` N (the method holds only
+  then; an unloaded pad is reported in the diagnostics, e.g. "B unloaded").
+
+Topics: subscribes ``foot_forces`` (std_msgs/Float64MultiArray, [l_A, l_B, l_C, r_A, r_B,
+r_C] N) and ``joint_states`` (sensor_msgs/JointState, the tick); publishes
+``transducer_feedback`` (std_msgs/Float64MultiArray: [M_x, M_y, dM_x, dM_y, dpsi'', dtheta'',
+all_loaded (1.0/0.0)], N m and rad/s^2, its layout label names that order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from ..control_loop import CompensationParams, FunctionGenerators, TransducerCompensation
+from ..model import BipedModel, COORDS, SIDES
+from ..synergy import Synergy
+from ..zmp import ZmpDynamics
+from ..transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
+                          moments_from_forces, solve_increments, unloaded_transducers)
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node
+
+PARAMS = (
+    ParameterSpec('synergy_file', '', 'synergy.npz (ZMP law, anchor, eq. 39 coefficients)',
+                  read_only=True),
+    ParameterSpec('threshold', LOAD_THRESHOLD, 'N; a transducer above it is loaded',
+                  lo=0.0, hi=1e4),
+    ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
+                  lo=0.0, hi=1e9),
+)
+
+#: Order of the transducer_feedback array (its layout label).
+FEEDBACK_FIELDS = ('M_x', 'M_y', 'dM_x', 'dM_y', 'ddpsi', 'ddtheta', 'all_loaded')
+FEEDBACK_LABEL = ','.join(FEEDBACK_FIELDS)
+
+
+def stamp_seconds(msg) -> float:
+    """Return a message's header stamp in seconds."""
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def check_joint_states(msg: JointState) -> tuple[np.ndarray, np.ndarray] | str:
+    """Return (q, dq) in COORDS order from a joint state, or why it is rejected."""
+    names = list(msg.name)
+    if len(names) != len(set(names)) or set(names) != set(COORDS):
+        unknown = sorted(set(names) - set(COORDS))
+        return f'joint_states: names must be COORDS (unknown {unknown}, got {len(names)})'
+    if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+        return 'joint_states: names, positions and velocities do not match'
+    idx = [names.index(c) for c in COORDS]
+    q = np.asarray(msg.position, float)[idx]
+    dq = np.asarray(msg.velocity, float)[idx]
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+        return 'joint_states: NaN or inf'
+    return q, dq
+
+
+def other_sole_offsets(syn: Synergy, bm: BipedModel) -> np.ndarray:
+    """Return (n, 3): the non-anchor foot's sole point N relative to the anchor's, per sample.
+
+    From the synergy's pose with the anchor flat at ``anchor_pos``
+    (:meth:`biped_control.zmp.ZmpDynamics.place`).
+    """
+    zd = ZmpDynamics(bm)
+    out = np.zeros((len(syn.t), 3))
+    for i in range(len(syn.t)):
+        side = SIDES[int(syn.anchor[i])]
+        zd.place(syn.phi[i], anchor=side, anchor_pos=syn.anchor_pos[i])
+        other = bm.sole_site[SIDES[1 - int(syn.anchor[i])]]
+        out[i] = np.asarray(zd.data.site_xpos[other], float) - np.asarray(syn.anchor_pos[i])
+    return out
+
+
+def feedback_message(values) -> Float64MultiArray:
+    """Return the transducer_feedback message for the seven values of FEEDBACK_FIELDS."""
+    msg = Float64MultiArray(data=[float(v) for v in values])
+    msg.layout.dim = [MultiArrayDimension(label=FEEDBACK_LABEL, size=len(FEEDBACK_FIELDS),
+                                          stride=len(FEEDBACK_FIELDS))]
+    return msg
+
+
+class TransducerFeedback(BipedNode):
+    """Turn the anchor foot's pad forces into moment and acceleration increments (35-39)."""
+
+    def __init__(self, **kwargs):
+        """Declare the parameters, precompute eq. 39 along the synergy, subscribe, publish."""
+        super().__init__('transducer_feedback', PARAMS, **kwargs)
+        if not self.p['synergy_file']:
+            raise ValueError('parameter synergy_file is required')
+        syn = Synergy.load(self.p['synergy_file'])
+        bm = BipedModel()
+        self.syn = syn
+        self.fg = FunctionGenerators(syn, 0.0)
+        self.tc = TransducerCompensation(syn, bm, CompensationParams())
+        td = bm.params.transducers
+        self.geom = (float(td.d1), float(td.d2), float(td.s))
+        weight = float(np.sum(bm.analysis.body_mass)) * float(-bm.analysis.opt.gravity[2])
+        self.point = np.asarray(self.tc.zmp_rel, float)[:, :2]
+        self.other_point = self.point - other_sole_offsets(syn, bm)[:, :2]
+        # nominal forces (anchor, other): alpha W and (1 - alpha) W, both resultants at p
+        self.nominal = np.array([[
+            forces_from_moments(a * weight, 0.0, 0.0, *self.geom, point=self.point[i]),
+            forces_from_moments((1.0 - a) * weight, 0.0, 0.0, *self.geom,
+                                point=self.other_point[i])]
+            for i, a in enumerate(np.asarray(syn.alpha, float))])
+        self.forces = None
+        self.ticks = 0
+        self.unloaded: tuple = ()
+        self.last = None
+        self.counters.update(forces_missing=0, singular=0)
+        self.pub = self.create_publisher(Float64MultiArray, 'transducer_feedback', QOS_CONTROL)
+        self.create_subscription(Float64MultiArray, 'foot_forces', self.on_forces, QOS_CONTROL)
+        self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
+        self.create_timer(1.0, self._diagnostics)
+
+    def on_forces(self, msg: Float64MultiArray) -> None:
+        """Keep the newest six pad forces."""
+        f = np.asarray(msg.data, float)
+        if f.shape != (6,):
+            return self.reject(f'foot_forces: {f.size} values, expected 6')
+        if not np.all(np.isfinite(f)):
+            return self.reject('foot_forces: NaN or inf')
+        self.forces = f
+
+    def compute(self, t: float, forces: np.ndarray) -> tuple[str, list]:
+        """Return (anchor, the seven FEEDBACK_FIELDS values) at clock time ``t``."""
+        tg = max(t - self.p['t0'], 0.0)
+        i = self.fg.sample(tg)
+        anchor = self.fg.anchor(tg)
+        k = SIDES.index(anchor)
+        own, other = forces[3 * k:3 * k + 3], forces[3 - 3 * k:6 - 3 * k]
+        Mx, My = (np.add(*pair) for pair in zip(
+            moments_from_forces(*own, *self.geom, point=self.point[i]),
+            moments_from_forces(*other, *self.geom, point=self.other_point[i])))
+        dMx, dMy = (np.add(*pair) for pair in zip(
+            increments(own, self.nominal[i, 0], *self.geom, point=self.point[i]),
+            increments(other, self.nominal[i, 1], *self.geom, point=self.other_point[i])))
+        ddpsi, ddtheta = solve_increments(dMx, dMy, self.tc.coeffs[i])
+        self.unloaded = unloaded_transducers(own, self.p['threshold'])
+        return anchor, [Mx, My, dMx, dMy, ddpsi, ddtheta, 0.0 if self.unloaded else 1.0]
+
+    def on_state(self, msg: JointState) -> None:
+        """One control tick: publish the transducer feedback for the newest forces."""
+        checked = check_joint_states(msg)
+        if isinstance(checked, str):
+            return self.reject(checked)
+        if self.forces is None:
+            self.counters['forces_missing'] += 1
+            return
+        try:
+            self.anchor, values = self.compute(stamp_seconds(msg), self.forces)
+        except np.linalg.LinAlgError:
+            self.counters['singular'] += 1
+            return
+        self.ticks += 1
+        self.last = values
+        self.pub.publish(feedback_message(values))
+
+    def _diagnostics(self) -> None:
+        values = {'ticks': self.ticks}
+        if self.last is not None:
+            values.update({k: f'{v:.6g}' for k, v in zip(FEEDBACK_FIELDS, self.last)},
+                          anchor=self.anchor)
+        if self.unloaded:
+            self.publish_diagnostics(DiagnosticStatus.WARN,
+                                     f"{', '.join(self.unloaded)} unloaded", values)
+        else:
+            self.publish_diagnostics(values=values)
+
+
+def main(args=None) -> int:
+    """Run the transducer_feedback node."""
+    return run_node(TransducerFeedback, args, __doc__, PARAMS)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
