@@ -29,6 +29,7 @@ ENTRY_POINTS = [
     'plant_simulator = biped_control.nodes.plant_simulator:main',
     'transducer_feedback = biped_control.nodes.transducer_feedback:main',
     'compensator = biped_control.nodes.compensator:main',
+    'launch_graph = biped_control.launch_graph:main',
 ]
 
 setup(

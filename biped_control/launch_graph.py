@@ -89,6 +89,11 @@ def node_plan(cfg: dict) -> list:
                       'control_period': cfg['control_period'],
                       'use_feedforward': cfg['feedforward'],
                       'use_compensation': cfg['compensation'] != 'none'}))
+    if cfg['compensation'] != 'none':
+        plan.append(('transducer_feedback', 'TransducerFeedback', 'transducer_feedback',
+                     {**common, 'use_sim_time': False}))
+        plan.append(('compensator', 'CompensatorNode', 'compensator',
+                     {**common, 'use_sim_time': False, 'mode': cfg['compensation']}))
     return plan
 
 
@@ -98,12 +103,14 @@ def _ros_value(v) -> str:
     return str(v)
 
 
-def run_processes(cfg: dict, log=print) -> int:
+def run_processes(cfg: dict, log=print) -> int:  # noqa: C901 - one supervision loop
     """Start one process per node; stop all on Ctrl-C or when one dies; return the status."""
     procs = []
     env = dict(os.environ)
     try:
         for mod, _, name, params in node_plan(cfg):
+            if mod == 'plant_simulator':
+                params = {**params, 'exit_when_done': True}
             cmd = [sys.executable, '-m', f'biped_control.nodes.{mod}', '--ros-args',
                    '-r', f'__node:={name}']
             for k, v in params.items():
@@ -116,8 +123,12 @@ def run_processes(cfg: dict, log=print) -> int:
             for name, p in procs:
                 rc = p.poll()
                 if rc is not None:
-                    log(f'launch_graph: {name} exited with status {rc}; stopping the rest')
-                    return 0 if (name == 'plant_simulator' and rc == 0) else 1
+                    if name == 'plant_simulator' and rc in (0, 3):
+                        log('launch_graph: the plant reached the end of the scenario'
+                            + (' (fallen)' if rc == 3 else ''))
+                        return 0 if rc == 0 else 1
+                    log(f'launch_graph: {name} died (exit status {rc}); stopping the rest')
+                    return 1
             time.sleep(0.2)
         return 0
     except KeyboardInterrupt:
@@ -183,17 +194,17 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
             ex.add_node(n)
         t_wall = time.perf_counter()
         last = t_wall
-        while rclpy.ok() and not plant.done():
+        while rclpy.ok() and not plant.finished:
             ex.spin_once(timeout_sec=0.1)
             now = time.perf_counter()
             if now - last > 2.0:
                 last = now
-                log(f'  t = {plant.sim_time():.2f} s sim, {plant.ticks} ticks, '
-                    f'{plant.sim_time() / (now - t_wall):.2f}x real time')
+                log(f'  t = {plant.sim_time:.2f} s sim, {plant.tick} ticks, '
+                    f'{plant.sim_time / (now - t_wall):.2f}x real time')
         wall = time.perf_counter() - t_wall
-        return {'ticks': plant.ticks, 'sim_time': plant.sim_time(), 'wall_s': wall,
-                'real_time_factor': plant.sim_time() / wall if wall > 0 else None,
-                'fallen': bool(plant.plant.fallen()), 'mode': 'composed',
+        return {'ticks': plant.tick, 'sim_time': plant.sim_time, 'wall_s': wall,
+                'real_time_factor': plant.sim_time / wall if wall > 0 else None,
+                'fallen': bool(plant.fell), 'mode': 'composed',
                 'executor': Executor.__name__}
     finally:
         for n in nodes:

@@ -83,7 +83,9 @@ class JointServo(BipedNode):
         bank = servo_bank(self, syn)
         self.params = ServoParams(kp=float(bank.kp[k]), kd=float(bank.kd[k]),
                                   tau_a=self.p['tau_a'], tau_max=float(bank.tau_max[k]))
-        self.servo = PneumaticServo(self.params)
+        # the valve starts at the nominal load of the first tick, as the plant is reset onto the
+        # synergy (biped_control.plant.Plant.reset_from_synergy) with the drives at those loads
+        self.servo = PneumaticServo(self.params, torque0=float(syn.loads[0, k]))
         self.k = k
         self.program = None
         self.feedforward = None

@@ -78,6 +78,8 @@ PARAMS = (
                   '0 = forever', lo=0.0, hi=1e9),
     ParameterSpec('push_duration', 0.1, 'how long (s) a push on topic push lasts',
                   lo=0.0, hi=100.0),
+    ParameterSpec('exit_when_done', False, 'end the process when the duration is reached '
+                  '(exit status 0 upright, 3 fallen; the launcher\'s processes mode)'),
     ParameterSpec('publish_clock', True, 'publish the sim time on /clock'),
 )
 
@@ -193,6 +195,8 @@ class PlantSimulator(BipedNode):
             self.finished = True
             self.get_logger().info(f'duration {d:g} s reached at tick {self.tick}: '
                                    'stopped stepping')
+            if self.p['exit_when_done']:
+                raise SystemExit(3 if self.fell else 0)
             return False
         self.plant.step(torques, self.n_sub)
         self.applied = np.array(torques, dtype=float)
