@@ -63,7 +63,7 @@ class BagWriter:
 
 
 def read_run(path: Path) -> dict:
-    """Return the recorded joint states, forces and poses of a bag as arrays."""
+    """Return the recorded joint states (one per tick), forces and poses of a bag as arrays."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
     ts = get_typestore(Stores.ROS2_JAZZY)
@@ -81,7 +81,15 @@ def read_run(path: Path) -> dict:
             elif conn.topic == 'base_pose':
                 p, o = msg.pose.position, msg.pose.orientation
                 out['base'].append(np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z]))
-    return {k: np.array(v) for k, v in out.items()}
+    res = {k: np.array(v) for k, v in out.items()}
+    if len(res['t']):
+        # a lock-step plant re-publishes its first tick until every servo answered: keep the
+        # last message of each tick
+        _, first_rev = np.unique(res['t'][::-1], return_index=True)
+        keep = np.sort(len(res['t']) - 1 - first_rev)
+        for k in ('t', 'q', 'dq', 'tau'):
+            res[k] = res[k][keep]
+    return res
 
 
 def tracking(run: dict, syn) -> dict:

@@ -73,7 +73,7 @@ def test_bad_parameters_are_refused(rclpy_context, synergy_file, spin_until):
         FunctionGenerator(context=rclpy_context, parameter_overrides=[
             Parameter('synergy_file', value=str(synergy_file)),
             Parameter('joint', value='l_elbow')])
-    with pytest.raises(ValueError, match='window must be >= publish_period'):
+    with pytest.raises(ValueError, match='window must be >= 2 publish_period'):
         FunctionGenerator(context=rclpy_context, parameter_overrides=[
             Parameter('synergy_file', value=str(synergy_file)),
             Parameter('window', value=0.01), Parameter('publish_period', value=0.05)])

@@ -100,7 +100,8 @@ def test_servo_torque_matches_the_core_and_bad_input_is_counted(rclpy_context, s
     assert cmds[0].name == ['l_knee'] and cmds[0].header.stamp.nanosec == 10_000_000
     bank = drive_servo_params(syn)
     ref = PneumaticServo(ServoParams(kp=float(bank.kp[k]), kd=float(bank.kd[k]), tau_a=0.03,
-                                     tau_max=float(bank.tau_max[k])))
+                                     tau_max=float(bank.tau_max[k])),
+                         torque0=float(syn.loads[0, k]))     # servos start at the loads
     u = syn.evaluate(1.01, 0, k)
     F, dF = LoadProgram(syn).at(1.01)
     K, _ = equivalent_input(F, dF, np.zeros(8), syn.evaluate(1.01, 1), bank)

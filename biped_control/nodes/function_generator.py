@@ -52,6 +52,12 @@ PARAMS = (
 )
 
 
+def grid_start(now_ns: int, period: float) -> float:
+    """Return the last multiple of ``period`` (s) at or before ``now_ns`` (ns), in s."""
+    p = int(round(period * 1e9))
+    return (now_ns // p) * p * 1e-9
+
+
 def _duration(seconds: float) -> Duration:
     s = int(np.floor(seconds))
     return Duration(sec=s, nanosec=int(round((seconds - s) * 1e9)))
@@ -63,8 +69,8 @@ class FunctionGenerator(BipedNode):
     def __init__(self, **kwargs):
         """Declare the parameters, load the synergy, start the publishing timer."""
         super().__init__('function_generator', PARAMS, **kwargs)
-        if self.p['window'] < self.p['publish_period']:
-            raise ValueError('parameter window must be >= publish_period (the program would '
+        if self.p['window'] < 2 * self.p['publish_period']:
+            raise ValueError('parameter window must be >= 2 publish_period (the program would '
                              'have gaps)')
         path = self.p['synergy_file']
         if not path:
@@ -102,9 +108,14 @@ class FunctionGenerator(BipedNode):
         return msg
 
     def publish_window(self) -> None:
-        """Publish the window starting at the current clock time."""
-        now = self.get_clock().now().nanoseconds * 1e-9
-        msg = self.window_at(now)
+        """Publish the window that starts on the publish grid at or before the clock time.
+
+        Windows start on multiples of ``publish_period`` and their points lie on a fixed grid,
+        so a servo interpolates between the same knots whichever window it holds: the graph's
+        result does not depend on when a timer fires (lock-step runs repeat exactly).
+        """
+        msg = self.window_at(grid_start(self.get_clock().now().nanoseconds,
+                                        self.p['publish_period']))
         self.pub.publish(msg)
         self.published += 1
 

@@ -91,6 +91,7 @@ class JointServo(BipedNode):
         self.feedforward = None
         self.dM = 0.0
         self.t_prev = None
+        self.last = None
         self.ticks = 0
         self.counters.update(program_missing=0, feedforward_missing=0)
         self.cmd = self.create_publisher(JointState, 'joint_commands', QOS_CONTROL)
@@ -158,6 +159,9 @@ class JointServo(BipedNode):
         if not (math.isfinite(phi) and math.isfinite(dphi)):
             return self.reject('joint_states: NaN or inf')
         t = _stamp(msg)
+        if self.t_prev is not None and t == self.t_prev and self.last is not None:
+            self.cmd.publish(self.last)      # a repeated tick: answer again, do not step
+            return
         dt = self.p['control_period'] if self.t_prev is None or t <= self.t_prev \
             else t - self.t_prev
         if self.program is None or not self.program.covers(t):
@@ -165,16 +169,17 @@ class JointServo(BipedNode):
             return
         u, _ = self.program.at(t)
         if self.p['use_feedforward']:
-            if self.feedforward is not None and self.feedforward.covers(t):
-                u = u + self.feedforward.at(t)[0]
-            else:
-                self.counters['feedforward_missing'] += 1
+            if self.feedforward is None or not self.feedforward.covers(t):
+                self.counters['feedforward_missing'] += 1   # no answer: a lock-step plant
+                return                                      # repeats the tick
+            u = u + self.feedforward.at(t)[0]
         dM = self.dM if self.p['use_compensation'] else 0.0
         tau = self.servo.step(dt, float(u[0]), phi, dphi, dM)
         self.t_prev = t
         self.ticks += 1
         out = JointState(name=[self.joint], effort=[float(tau)])
         out.header.stamp = msg.header.stamp
+        self.last = out
         self.cmd.publish(out)
 
 

@@ -38,7 +38,7 @@ from ..program import drive_servo_params, LoadProgram
 from ..servo import equivalent_input
 from ..synergy import Synergy
 from .common import BipedNode, ParameterSpec, QOS_PROGRAM, run_node
-from .function_generator import _duration
+from .function_generator import _duration, grid_start
 
 SERVO_PARAMS = (
     ParameterSpec('bandwidth_hz', 5.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
@@ -79,8 +79,8 @@ class LoadFeedforward(BipedNode):
         super().__init__('load_feedforward', PARAMS, **kwargs)
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
-        if self.p['window'] < self.p['publish_period']:
-            raise ValueError('parameter window must be >= publish_period')
+        if self.p['window'] < 2 * self.p['publish_period']:
+            raise ValueError('parameter window must be >= 2 publish_period')
         self.synergy = Synergy.load(self.p['synergy_file'])
         self.loads = LoadProgram(self.synergy)
         self.servo = servo_bank(self, self.synergy)
@@ -100,12 +100,15 @@ class LoadFeedforward(BipedNode):
 
     def window_at(self, now: float) -> JointTrajectory:
         """Return the window of equivalent inputs starting at clock time ``now``."""
-        rel = np.linspace(0.0, self.p['window'], self.p['points'])
-        tg = np.maximum(now + rel - self.p['t0'], 0.0)
+        n = self.p['points']
+        h = self.p['window'] / (n - 1)
+        rel_x = np.arange(-1, n + 1) * h          # one extra point each side: central
+        tg = np.maximum(now + rel_x - self.p['t0'], 0.0)   # differences at every published point
         K, F, valid = self.inputs(tg)
-        if not np.all(valid):
+        if not np.all(valid[1:-1]):
             self.saturated += 1
-        dK = np.gradient(K, rel, axis=0)
+        dK = ((K[2:] - K[:-2]) / (2 * h))
+        K, F, rel = K[1:-1], F[1:-1], rel_x[1:-1]
         msg = JointTrajectory()
         msg.header.stamp = Time(nanoseconds=int(round(now * 1e9))).to_msg()
         msg.joint_names = list(COORDS)
@@ -116,8 +119,9 @@ class LoadFeedforward(BipedNode):
         return msg
 
     def publish_window(self) -> None:
-        """Publish the window starting at the current clock time."""
-        self.pub.publish(self.window_at(self.get_clock().now().nanoseconds * 1e-9))
+        """Publish the window starting on the publish grid (function_generator.grid_start)."""
+        self.pub.publish(self.window_at(grid_start(self.get_clock().now().nanoseconds,
+                                                   self.p['publish_period'])))
 
 
 def main(args=None) -> int:

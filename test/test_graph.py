@@ -1,0 +1,119 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The whole graph of Fig. 18 in lock-step: walks, tracks, repeats; K_j matters; dead nodes."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from biped_control.launch_graph import load_graph_config, run_composed
+from biped_control.recording import read_run, tracking
+from biped_control.synergy import Synergy
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+@pytest.fixture(scope='module')
+def level_file(tmp_path_factory):
+    """A full-resolution level synergy (as `bash .ci/main` writes it)."""
+    from biped_control.gait import KinematicProgram, load_gait
+    from biped_control.model import BipedModel
+    from biped_control.synergy import synthesize
+    bm = BipedModel()
+    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level')))
+    p = tmp_path_factory.mktemp('graph') / 'level.npz'
+    syn.save(p)
+    return p
+
+
+def _cfg(level_file, tmp_path, **kw):
+    cfg = load_graph_config(None)
+    cfg.update(synergy_file=str(level_file), out=str(tmp_path), **kw)
+    return cfg
+
+
+def _run(cfg, bag):
+    res = run_composed(cfg, log=lambda *a: None, bag_path=bag)
+    return res, read_run(bag)
+
+
+def test_ten_seconds_upright_and_on_the_program(level_file, tmp_path):
+    """10 s of the level gait in lock-step: upright, every drive within 2.5 deg RMS."""
+    res, run = _run(_cfg(level_file, tmp_path, duration=10.0), tmp_path / 'bag')
+    assert res['ticks'] == 5000 and not res['fallen']
+    rms = tracking(run, Synergy.load(level_file))['rms_deg']
+    assert np.all(rms < 2.5), rms
+    base = run['base']
+    assert base[-1, 0] - base[0, 0] > 5.0          # it walked forward (about 1 m/s)
+    assert np.min(base[:, 2]) > 0.7                 # the pelvis never dropped
+
+
+def test_two_runs_give_identical_trajectories(level_file, tmp_path):
+    """Lock-step makes the graph deterministic: two 1 s runs record the same joint states."""
+    _, a = _run(_cfg(level_file, tmp_path, duration=1.0), tmp_path / 'a')
+    _, b = _run(_cfg(level_file, tmp_path, duration=1.0), tmp_path / 'b')
+    assert len(a["t"]) == len(b["t"]) == 501       # ticks 0..500
+    np.testing.assert_array_equal(a['q'], b['q'])
+    np.testing.assert_array_equal(a['tau'], b['tau'])
+
+
+def test_without_the_load_feedforward_tracking_is_worse(level_file, tmp_path):
+    """Same gains, K_j off: the RMS joint error over 1 s is several times larger."""
+    syn = Synergy.load(level_file)
+    _, on = _run(_cfg(level_file, tmp_path, duration=1.0), tmp_path / 'on')
+    _, off = _run(_cfg(level_file, tmp_path, duration=1.0, feedforward=False), tmp_path / 'off')
+    r_on = np.sqrt(np.mean(tracking(on, syn)['rms_deg'] ** 2))
+    r_off = np.sqrt(np.mean(tracking(off, syn)['rms_deg'] ** 2))
+    assert r_off > 3 * r_on, (r_on, r_off)
+
+
+def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
+    """Processes mode: killing one servo ends every process; the launcher names it."""
+    import yaml
+    cfg = {'graph': {**_cfg(level_file, tmp_path, duration=0.0), 'mode': 'processes'}}
+    cfg['graph'].pop('synergy_file')
+    cfg['graph']['synergy_file'] = str(level_file)
+    path = tmp_path / 'graph.yaml'
+    path.write_text(yaml.safe_dump(cfg))
+    # the children get a domain of their own: nothing they publish reaches later tests
+    env = dict(os.environ, ROS_DOMAIN_ID=str((int(os.environ['ROS_DOMAIN_ID']) + 50) % 101 + 1))
+    p = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+                          str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         env=env)
+    try:
+        victim = None
+        end = time.monotonic() + 60
+        while victim is None and time.monotonic() < end:
+            out = subprocess.run(['pgrep', '-f', '__node:=servo_l_knee'], capture_output=True,
+                                 text=True).stdout.split()
+            victim = int(out[0]) if out else None
+            time.sleep(0.5)
+        assert victim, 'the servo process never started'
+        time.sleep(3.0)
+        os.kill(victim, signal.SIGKILL)
+        text, _ = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 1
+    assert 'servo_l_knee died' in text
+    left = subprocess.run(['pgrep', '-f', f'biped_control.nodes.*{level_file}'],
+                          capture_output=True, text=True).stdout.split()
+    assert not left, f'processes left running: {left}'
