@@ -34,6 +34,8 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 from .model import COORDS
 from .params import ConfigError, get, load_yaml
 from .synergy import Synergy
@@ -60,7 +62,20 @@ def load_graph_config(path: str | None) -> dict:
             'frontal_bandwidth_hz': get(g, 'frontal_bandwidth_hz', 'graph', lo=0.1, hi=20.0),
             'out': get(g, 'out', 'graph', 'str'),
             'bag': get(g, 'bag', 'graph', 'bool'),
+            'push': None,
         }
+        steps = get(g, 'steps', 'graph', 'int', lo=0, hi=100000, default=0)
+        cfg['steps'] = steps
+        push = g.get('push')
+        if push is not None:
+            pp = 'graph.push'
+            force = get(push, 'force', pp, 'list')
+            if len(force) != 3 or not all(isinstance(f, (int, float)) and math.isfinite(f)
+                                          for f in force):
+                raise ConfigError('graph.push.force: must be three finite numbers (N)')
+            cfg['push'] = {'t': get(push, 't', pp, lo=0.0, hi=1e6),
+                           'body': get(push, 'body', pp, 'str'),
+                           'force': [float(f) for f in force]}
     except ConfigError as exc:
         raise ConfigError(f'{p}: {exc}') from None
     for key, allowed in (('mode', ('composed', 'processes')),
@@ -192,10 +207,28 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
         ex = Executor()
         for n in nodes:
             ex.add_node(n)
+        pusher = None
+        if cfg.get('push'):
+            from geometry_msgs.msg import WrenchStamped
+
+            from .nodes.common import QOS_CONTROL
+            pusher = rclpy.create_node('scenario')
+            nodes.append(pusher)
+            ex.add_node(pusher)
+            push_pub = pusher.create_publisher(WrenchStamped, 'push', QOS_CONTROL)
         t_wall = time.perf_counter()
         last = t_wall
+        pushed = False
         while rclpy.ok() and not plant.finished:
             ex.spin_once(timeout_sec=0.1)
+            if pusher is not None and not pushed and plant.sim_time >= cfg['push']['t']:
+                w = WrenchStamped()
+                w.header.frame_id = cfg['push']['body']
+                w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = cfg['push']['force']
+                push_pub.publish(w)
+                pushed = True
+                log(f"  push {cfg['push']['force']} N on {cfg['push']['body']} at "
+                    f't = {plant.sim_time:.3f} s')
             now = time.perf_counter()
             if now - last > 2.0:
                 last = now
@@ -231,10 +264,12 @@ def main(argv=None) -> int:
     if a.duration is not None:
         cfg['duration'] = a.duration
     try:
-        Synergy.load(cfg['synergy_file'])
+        syn = Synergy.load(cfg['synergy_file'])
     except ValueError as exc:
         print(f'launch_graph: error: {exc} (make it with synthesize_gait)', file=sys.stderr)
         return 2
+    if cfg['steps']:
+        cfg['duration'] = cfg['steps'] * syn.period / 2      # a step is half a period
     out = Path(cfg['out']) / time.strftime('%Y%m%d-%H%M%S')
     out.mkdir(parents=True, exist_ok=True)
     if cfg['mode'] == 'processes':
@@ -252,6 +287,13 @@ def main(argv=None) -> int:
         if len(run['t']):
             res['rms_joint_error_deg'] = dict(zip(COORDS, tracking(run, syn)['rms_deg'].tolist()))
             run_plots(run, syn, out)
+            from .model import BipedModel
+            from .recording import measured_zmp, zmp_plot
+            bm = BipedModel()
+            zmp_plot(run, syn, bm, out)
+            z = measured_zmp(run, bm)
+            res['ticks_with_a_foot_on_an_edge'] = float(np.mean(
+                [not (lo[:3].all() or lo[3:].all()) for lo in z['loaded']]))
     (out / 'summary.json').write_text(json.dumps(res, indent=2, default=float))
     print(f"launch_graph: {res['sim_time']:.2f} s walked in {res['wall_s']:.1f} s "
           f"({res['real_time_factor']:.2f}x real time), fallen = {res['fallen']} -> {out}")

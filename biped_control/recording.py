@@ -67,9 +67,9 @@ def read_run(path: Path) -> dict:
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
     ts = get_typestore(Stores.ROS2_JAZZY)
-    out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': []}
+    out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': [], 'tf': [], 'tb': []}
     with Reader(Path(path)) as r:
-        for conn, _, raw in r.messages():
+        for conn, stamp, raw in r.messages():
             msg = ts.deserialize_cdr(raw, conn.msgtype)
             if conn.topic == 'joint_states':
                 out['t'].append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
@@ -78,9 +78,11 @@ def read_run(path: Path) -> dict:
                 out['tau'].append(np.array(msg.effort))
             elif conn.topic == 'foot_forces':
                 out['forces'].append(np.array(msg.data))
+                out['tf'].append(stamp)
             elif conn.topic == 'base_pose':
                 p, o = msg.pose.position, msg.pose.orientation
                 out['base'].append(np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z]))
+                out['tb'].append(stamp)
     res = {k: np.array(v) for k, v in out.items()}
     if len(res['t']):
         # a lock-step plant re-publishes its first tick until every servo answered: keep the
@@ -89,7 +91,59 @@ def read_run(path: Path) -> dict:
         keep = np.sort(len(res['t']) - 1 - first_rev)
         for k in ('t', 'q', 'dq', 'tau'):
             res[k] = res[k][keep]
+    for k, tk in (('forces', 'tf'), ('base', 'tb')):      # one per tick, as the joint states
+        if len(res[tk]):
+            _, first_rev = np.unique(res[tk][::-1], return_index=True)
+            res[k] = res[k][np.sort(len(res[tk]) - 1 - first_rev)]
     return res
+
+
+def measured_zmp(run: dict, bm) -> dict:
+    """Return the measured ZMP (CoP of the six pad forces) and the loaded pads, per tick.
+
+    The pad positions come from the model's kinematics at the recorded base pose and joint
+    angles (biped_control.model: roll joints = theta).
+    """
+    import mujoco
+    m, d = bm.model, mujoco.MjData(bm.model)
+    geoms = [bm.pad_geom[(sd, nm)] for sd in ('l', 'r') for nm in ('A', 'B', 'C')]
+    n = min(len(run['q']), len(run['base']), len(run['forces']))
+    zmp = np.full((n, 2), np.nan)
+    pads = np.zeros((n, 6, 2))
+    for i in range(n):
+        d.qpos[:7] = run['base'][i]
+        bm.set_coords(d.qpos, run['q'][i])
+        mujoco.mj_kinematics(m, d)
+        pads[i] = d.geom_xpos[geoms, :2]
+        f = np.clip(run['forces'][i], 0.0, None)
+        if f.sum() > 1.0:
+            zmp[i] = f @ pads[i] / f.sum()
+    return {'zmp': zmp, 'pads': pads, 'loaded': run['forces'][:n] > 10.0}
+
+
+def zmp_plot(run: dict, syn, bm, folder: Path) -> None:
+    """Plot the measured ZMP path against the prescribed law and the pad triangles."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    z = measured_zmp(run, bm)
+    fig, ax = plt.subplots(figsize=(12, 3.6))
+    step = max(1, len(z['pads']) // 60)
+    for i in range(0, len(z['pads']), step):
+        for side in (0, 1):
+            tri = z['pads'][i, 3 * side:3 * side + 3]
+            if z['loaded'][i, 3 * side:3 * side + 3].any():
+                ax.fill(tri[:, 0], tri[:, 1], color='tab:blue', alpha=0.04)
+    ax.plot(z['zmp'][:, 0], z['zmp'][:, 1], 'k-', lw=1, label='measured ZMP (pad forces)')
+    ax.set_aspect('equal')
+    ax.set_xlabel('x [m]')
+    ax.set_ylabel('y [m]')
+    ax.set_title('ZMP path against the support triangles A-B-C of the loaded feet')
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(folder / 'zmp_path.png', dpi=100)
+    plt.close(fig)
 
 
 def tracking(run: dict, syn) -> dict:
