@@ -62,6 +62,7 @@ def load_graph_config(path: str | None) -> dict:
             'frontal_bandwidth_hz': get(g, 'frontal_bandwidth_hz', 'graph', lo=0.1, hi=20.0),
             'out': get(g, 'out', 'graph', 'str'),
             'bag': get(g, 'bag', 'graph', 'bool'),
+            'clock_every': get(g, 'clock_every', 'graph', 'int', lo=1, hi=1000, default=1),
             'push': None,
         }
         steps = get(g, 'steps', 'graph', 'int', lo=0, hi=100000, default=0)
@@ -94,7 +95,8 @@ def node_plan(cfg: dict) -> list:
              'frontal_bandwidth_hz': cfg['frontal_bandwidth_hz']}
     plan = [('plant_simulator', 'PlantSimulator', 'plant_simulator',
              {**common, 'use_sim_time': False, 'mode': cfg['timing'],
-              'control_period': cfg['control_period'], 'duration': cfg['duration']}),
+              'control_period': cfg['control_period'], 'duration': cfg['duration'],
+              'clock_every': cfg['clock_every']}),
             ('load_feedforward', 'LoadFeedforward', 'load_feedforward', {**common, **servo})]
     for j in LEG_AND_TRUNK:
         plan.append(('function_generator', 'FunctionGenerator', f'fg_{j}',

@@ -81,6 +81,8 @@ PARAMS = (
     ParameterSpec('exit_when_done', False, 'end the process when the duration is reached '
                   '(exit status 0 upright, 3 fallen; the launcher\'s processes mode)'),
     ParameterSpec('publish_clock', True, 'publish the sim time on /clock'),
+    ParameterSpec('clock_every', 1, 'publish /clock every this many ticks (each node on sim '
+                  'time pays one callback per /clock message)', lo=1, hi=1000),
 )
 
 #: Wall time (s) between re-publications of tick 0 while lockstep waits for its first commands.
@@ -155,7 +157,7 @@ class PlantSimulator(BipedNode):
         """Publish the current tick's state: /clock, foot_forces, imu, base_pose, joint_states."""
         stamp = self._stamp()
         pl = self.plant
-        if self.p['publish_clock']:
+        if self.p['publish_clock'] and self.tick % self.p['clock_every'] == 0:
             self.pub_clock.publish(ClockMsg(clock=stamp))
         f = pl.transducer_forces()
         ff = Float64MultiArray(data=[float(v) for v in f])
