@@ -10,7 +10,7 @@ graph:
   bandwidth_hz: 5.0         # leg and trunk servos (kp = J (2 pi f)^2, J geometric mean of A[j,j])
   frontal_bandwidth_hz: 1.0 # frontal (theta) servo
   out: runs                 # run folders are made below this
-  bag: false                # record a rosbag2 (MCAP) of the topics
+  bag: true                 # record a rosbag2 (MCAP) of the topics into the run folder
   steps: 0                  # walk this many steps (overrides duration) when > 0
   push: null                # a perturbation, e.g. {t: 3.0, body: trunk, force: [60.0, 0.0, 0.0]}
                             # (lasts the plant's push_duration, 0.1 s)

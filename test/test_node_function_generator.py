@@ -93,3 +93,25 @@ def test_executable_exits_2_with_a_clear_message(tmp_path):
                        capture_output=True, text=True, timeout=60, env=dict(os.environ))
     assert r.returncode == 2, r.stderr
     assert 'not a biped_control synergy file' in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_parameters_from_the_params_file(synergy_file, tmp_path):
+    """config/nodes.yaml configures a node through --params-file (the ros2 run way)."""
+    import rclpy
+    from rclpy.context import Context
+    import yaml
+    from biped_control.params import default_config_path
+    data = yaml.safe_load(default_config_path('nodes.yaml').read_text())
+    data['/**']['ros__parameters']['synergy_file'] = str(synergy_file)
+    data['fg_r_knee']['ros__parameters']['window'] = 0.3
+    f = tmp_path / 'nodes.yaml'
+    f.write_text(yaml.safe_dump(data))
+    ctx = Context()
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(f)])
+    try:
+        fg = FunctionGenerator(context=ctx, cli_args=['--ros-args', '-r', '__node:=fg_r_knee'])
+        assert fg.p['joint'] == 'r_knee' and fg.p['window'] == 0.3
+        assert fg.get_parameter('use_sim_time').value is True
+        fg.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
