@@ -62,9 +62,20 @@ def main(argv=None):
         row.update(floor_rtf=a.seconds / wall, floor_fallen=bool(floor['fallen']))
         rows.append(row)
         print(row, flush=True)
+    # tick latency in real-time mode (state published -> the 8th servo command received)
+    lat = {}
+    for hz in a.rates:
+        cfg = load_graph_config(None)
+        cfg.update(synergy_file=a.synergy, control_period=1.0 / hz, duration=a.seconds,
+                   bag=False, timing='realtime', clock_every=10)
+        res = run_composed(cfg, log=lambda *x: None)
+        lat[hz] = {**res['tick_latency_s'], 'fallen': res['fallen'],
+                   'rtf': res['real_time_factor']}
+        print(hz, lat[hz], flush=True)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / 'graph_rtf.json').write_text(json.dumps({
-        'date': time.strftime('%Y-%m-%d %H:%M:%S'), 'seconds': a.seconds, 'rows': rows},
+        'date': time.strftime('%Y-%m-%d %H:%M:%S'), 'seconds': a.seconds, 'rows': rows,
+        'realtime_latency': {str(k): v for k, v in lat.items()}},
         indent=2))
     head = ' | '.join(f'composed, /clock every {ce} tick(s)' for ce in a.clock_every)
     lines = [f'| control rate | {head} | one process, no ROS (floor) |',
@@ -75,6 +86,12 @@ def main(argv=None):
                            for ce in a.clock_every)
         lines.append(f"| {r['rate_hz']:.0f} Hz | {cells} | {r['floor_rtf']:.2f}x"
                      f"{' (fell)' if r['floor_fallen'] else ''} |")
+    lines += ['', '| real time at | tick latency p50 | p99 | ticks measured | fell |',
+              '|---|---|---|---|---|']
+    for hz, v in lat.items():
+        p50 = f"{v['p50'] * 1e3:.2f} ms" if v['p50'] is not None else '-'
+        p99 = f"{v['p99'] * 1e3:.2f} ms" if v['p99'] is not None else '-'
+        lines.append(f"| {hz:.0f} Hz | {p50} | {p99} | {v['ticks']} | {v['fallen']} |")
     (a.out / 'graph_rtf.md').write_text('\n'.join(lines) + '\n')
     print('\n'.join(lines))
 

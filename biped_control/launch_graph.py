@@ -239,7 +239,8 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
         wall = time.perf_counter() - t_wall
         return {'ticks': plant.tick, 'sim_time': plant.sim_time, 'wall_s': wall,
                 'real_time_factor': plant.sim_time / wall if wall > 0 else None,
-                'fallen': bool(plant.fell), 'mode': 'composed',
+                'fallen': bool(plant.fell), 'mode': 'composed', 'timing': cfg['timing'],
+                'tick_latency_s': plant.latency_percentiles(),
                 'executor': Executor.__name__}
     finally:
         for n in nodes:

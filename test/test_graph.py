@@ -32,7 +32,7 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 @pytest.fixture(scope='module')
 def level_file(tmp_path_factory):
-    """A full-resolution level synergy (as `bash .ci/main` writes it)."""
+    """Synthesize a full-resolution level synergy (as `bash .ci/main` writes it)."""
     from biped_control.gait import KinematicProgram, load_gait
     from biped_control.model import BipedModel
     from biped_control.synergy import synthesize

@@ -50,6 +50,7 @@ Run: ``ros2 run biped_control plant_simulator --ros-args
 from __future__ import annotations
 
 import math
+import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -118,6 +119,7 @@ class PlantSimulator(BipedNode):
         self.applied = np.asarray(info['loads'], dtype=float).copy()   # effort of tick 0
         self.pending: dict[str, float] = {}        # lockstep: commands of the current tick
         self.newest = np.zeros(len(COORDS))         # realtime: newest torque per drive
+        self.latencies = []     # s, per tick: joint_states published -> the 8th command in
         self.newest_ns = np.full(len(COORDS), -1, dtype=np.int64)
         self.started = False                        # a full command set has arrived
         self.finished = False
@@ -186,6 +188,7 @@ class PlantSimulator(BipedNode):
                         effort=[float(v) for v in self.applied])
         js.header.stamp = stamp
         self.pub_state.publish(js)
+        self._sent = (self.tick * self.period_ns, time.perf_counter(), set())
 
     # ------------------------------------------------------------------ stepping
     def advance(self, torques: np.ndarray) -> bool:
@@ -222,6 +225,14 @@ class PlantSimulator(BipedNode):
             return
         self.publish_tick()
 
+    def latency_percentiles(self) -> dict:
+        """Return the tick latency p50 and p99 (s) measured so far (None when no tick)."""
+        if not self.latencies:
+            return {'p50': None, 'p99': None, 'ticks': 0}
+        a = np.asarray(self.latencies)
+        return {'p50': float(np.percentile(a, 50)), 'p99': float(np.percentile(a, 99)),
+                'ticks': len(a)}
+
     def _on_realtime(self) -> None:
         if self.advance(self.newest):
             self.publish_tick()
@@ -241,6 +252,12 @@ class PlantSimulator(BipedNode):
         if not all(math.isfinite(v) for v in msg.effort):
             return self.reject('joint_commands: NaN or inf effort')
         ns = _stamp_ns(msg)
+        sent = getattr(self, '_sent', None)
+        if sent is not None and ns == sent[0]:     # tick latency: state out -> all 8 back
+            sent[2].update(names)
+            if len(sent[2]) == len(COORDS):
+                self.latencies.append(time.perf_counter() - sent[1])
+                self._sent = None
         if self.p['mode'] == 'realtime':
             for n, v in zip(names, msg.effort):
                 k = self.index[n]
