@@ -120,7 +120,7 @@ def _ros_value(v) -> str:
     return str(v)
 
 
-def run_processes(cfg: dict, log=print) -> int:  # noqa: C901 - one supervision loop
+def run_processes(cfg: dict, log=print) -> int:
     """Start one process per node; stop all on Ctrl-C or when one dies; return the status."""
     procs = []
     env = dict(os.environ)
