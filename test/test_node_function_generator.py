@@ -81,8 +81,8 @@ def test_bad_parameters_are_refused(rclpy_context, synergy_file, spin_until):
         Parameter('synergy_file', value=str(synergy_file))])
     res = fg.set_parameters([Parameter('window', value=-1.0)])
     assert not res[0].successful and fg.p['window'] == 0.2
-    res = fg.set_parameters([Parameter('t0', value=2.0)])
-    assert res[0].successful and fg.p['t0'] == 2.0
+    res = fg.set_parameters([Parameter('publish_period', value=0.04)])
+    assert res[0].successful and fg.p['publish_period'] == 0.04
     fg.destroy_node()
 
 

@@ -29,21 +29,27 @@ Run: ``ros2 run biped_control function_generator --ros-args -p joint:=l_knee
 
 from __future__ import annotations
 
+import math
+
 from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from rclpy.time import Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..model import COORDS
+from ..schedule import GaitSchedule
 from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_PROGRAM, run_node
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz written by synthesize_gait', read_only=True),
     ParameterSpec('joint', 'l_knee', 'the joint whose program this generator produces',
                   read_only=True, choices=COORDS),
     ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
-                  lo=0.0, hi=1e9),
+                  lo=0.0, hi=1e9, read_only=True),
+    ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
+                  'gait_command may select', read_only=True),
     ParameterSpec('window', 0.2, 'length (s) of the program published ahead of the clock',
                   lo=0.005, hi=10.0),
     ParameterSpec('points', 41, 'points per published window', lo=2, hi=10000),
@@ -56,6 +62,28 @@ def grid_start(now_ns: int, period: float) -> float:
     """Return the last multiple of ``period`` (s) at or before ``now_ns`` (ns), in s."""
     p = int(round(period * 1e9))
     return (now_ns // p) * p * 1e-9
+
+
+def make_schedule(node) -> tuple:
+    """Return (GaitSchedule of the node's synergy from t0, the synergy library)."""
+    paths = [p.strip() for p in node.p['synergy_library'].split(',') if p.strip()]
+    return GaitSchedule(node.synergy, node.p['t0']), [Synergy.load(p) for p in paths]
+
+
+def switch_to(node, msg: Vector3Stamped) -> None:
+    """Handle a gait_command on ``node`` (it has .schedule, .library): S, T at a step."""
+    S, T = msg.vector.x, msg.vector.y
+    if not (math.isfinite(S) and math.isfinite(T)):
+        return node.reject('gait_command: NaN or inf')
+    match = [s for s in node.library + [node.synergy]
+             if abs(s.meta['S'] - S) < 1e-6 and abs(s.meta['T'] - T) < 1e-6]
+    if not match:
+        have = ', '.join(f"(S={s.meta['S']:g}, T={s.meta['T']:g})"
+                         for s in node.library + [node.synergy])
+        return node.reject(f'gait_command: no synergy for S={S:g}, T={T:g} (have {have})')
+    t_cmd = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    node.switch_time = node.schedule.request(t_cmd, match[0])
+    node.get_logger().info(f'S = {S:g}, T = {T:g} from t = {node.switch_time:.3f} s')
 
 
 def _duration(seconds: float) -> Duration:
@@ -76,10 +104,14 @@ class FunctionGenerator(BipedNode):
         if not path:
             raise ValueError('parameter synergy_file is required')
         self.synergy = Synergy.load(path)
+        self.schedule, self.library = make_schedule(self)
         self.index = COORDS.index(self.p['joint'])
         topic = f"program/{self.p['joint']}"
         self.pub = self.create_publisher(JointTrajectory, topic, QOS_PROGRAM)
+        self.create_subscription(Vector3Stamped, 'gait_command', self.on_gait_command,
+                                 QOS_CONTROL)
         self.published = 0
+        self.switch_time = None
         self.create_timer(self.p['publish_period'], self.publish_window)
         self.create_timer(1.0, self._diagnostics)
         self.publish_window()      # at once: a lock-step plant waits for the first program
@@ -91,12 +123,8 @@ class FunctionGenerator(BipedNode):
         """Return the program over [now, now + window] as a JointTrajectory."""
         n = self.p['points']
         rel = np.linspace(0.0, self.p['window'], n)
-        tg = now + rel - self.p['t0']
-        tg = np.maximum(tg, 0.0)          # before the gait starts: hold its first pose
-        j = self.index
-        q = self.synergy.evaluate(tg, 0, j)
-        dq = self.synergy.evaluate(tg, 1, j) * (now + rel - self.p['t0'] >= 0)
-        ddq = self.synergy.evaluate(tg, 2, j) * (now + rel - self.p['t0'] >= 0)
+        # the schedule holds the first pose before t0 and blends a new (S, T) in at a step
+        q, dq, ddq = self.schedule.evaluate(now + rel, self.index)
         msg = JointTrajectory()
         msg.header.stamp = Time(nanoseconds=int(round(now * 1e9))).to_msg()
         msg.header.frame_id = ''
@@ -118,6 +146,10 @@ class FunctionGenerator(BipedNode):
                                         self.p['publish_period']))
         self.pub.publish(msg)
         self.published += 1
+
+    def on_gait_command(self, msg: Vector3Stamped) -> None:
+        """Switch to the synergy of (S, T) = (x, y) at the next step boundary after the stamp."""
+        switch_to(self, msg)
 
     def _diagnostics(self) -> None:
         self.publish_diagnostics(values={'joint': self.p['joint'], 'windows': self.published})

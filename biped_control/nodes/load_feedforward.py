@@ -29,6 +29,7 @@ differences), effort = F_Lj [N m]; published for a window ahead of the clock.
 
 from __future__ import annotations
 
+from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from rclpy.time import Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -37,8 +38,8 @@ from ..model import COORDS
 from ..program import drive_servo_params, LoadProgram
 from ..servo import equivalent_input
 from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_PROGRAM, run_node
-from .function_generator import _duration, grid_start
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
+from .function_generator import _duration, grid_start, make_schedule, switch_to
 
 SERVO_PARAMS = (
     ParameterSpec('bandwidth_hz', 5.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
@@ -62,7 +63,10 @@ def servo_bank(node, syn):
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz written by synthesize_gait', read_only=True),
-    ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike', lo=0.0, hi=1e9),
+    ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike', lo=0.0, hi=1e9,
+                  read_only=True),
+    ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
+                  'gait_command may select', read_only=True),
     ParameterSpec('window', 0.2, 'length (s) of the program published ahead of the clock',
                   lo=0.005, hi=10.0),
     ParameterSpec('points', 41, 'points per published window', lo=2, hi=10000),
@@ -83,19 +87,43 @@ class LoadFeedforward(BipedNode):
             raise ValueError('parameter window must be >= 2 publish_period')
         self.synergy = Synergy.load(self.p['synergy_file'])
         self.loads = LoadProgram(self.synergy)
+        self._programs = {}
+        self.schedule, self.library = make_schedule(self)
+        self.switch_time = None
         self.servo = servo_bank(self, self.synergy)
         self.pub = self.create_publisher(JointTrajectory, 'feedforward', QOS_PROGRAM)
+        self.create_subscription(Vector3Stamped, 'gait_command', lambda m: switch_to(self, m),
+                                 QOS_CONTROL)
         self.saturated = 0
         self.create_timer(self.p['publish_period'], self.publish_window)
         self.publish_window()      # at once: a lock-step plant waits for the first program
         self.create_timer(1.0, lambda: self.publish_diagnostics(
             values={'windows_with_saturation': self.saturated}))
 
-    def inputs(self, t_gait: np.ndarray) -> tuple:
-        """Return (K (n, 8), F_L (n, 8), valid (n, 8)) at gait times t_gait."""
-        F, dF = self.loads.at(t_gait)
-        dphi = self.synergy.evaluate(t_gait, 1)
+    def inputs(self, t_gait: np.ndarray, syn=None) -> tuple:
+        """Return (K (n, 8), F_L (n, 8), valid (n, 8)) at gait times t_gait of ``syn``."""
+        syn = self.synergy if syn is None else syn
+        if syn is self.synergy:
+            F, dF = self.loads.at(t_gait)
+        else:
+            F, dF = self._programs.setdefault(id(syn), LoadProgram(syn)).at(t_gait)
+        dphi = syn.evaluate(t_gait, 1)
         K, valid = equivalent_input(F, dF, np.zeros_like(dphi), dphi, self.servo)
+        return K, F, valid
+
+    def scheduled_inputs(self, t_clock: np.ndarray) -> tuple:
+        """Return (K, F_L, valid) at clock times: the schedule's synergies, blended at a switch.
+
+        Before t0 the program holds its first point (gait time 0).
+        """
+        n = len(t_clock)
+        K, F, valid = np.zeros((n, 8)), np.zeros((n, 8)), np.ones((n, 8), dtype=bool)
+        for i, t in enumerate(t_clock):
+            for syn, tau, w in self.schedule.parts(float(t)):
+                k, f, v = self.inputs(np.array([tau]), syn)
+                K[i] += w * k[0]
+                F[i] += w * f[0]
+                valid[i] &= v[0]
         return K, F, valid
 
     def window_at(self, now: float) -> JointTrajectory:
@@ -103,8 +131,7 @@ class LoadFeedforward(BipedNode):
         n = self.p['points']
         h = self.p['window'] / (n - 1)
         rel_x = np.arange(-1, n + 1) * h          # one extra point each side: central
-        tg = np.maximum(now + rel_x - self.p['t0'], 0.0)   # differences at every published point
-        K, F, valid = self.inputs(tg)
+        K, F, valid = self.scheduled_inputs(now + rel_x)   # differences at every point
         if not np.all(valid[1:-1]):
             self.saturated += 1
         dK = ((K[2:] - K[:-2]) / (2 * h))
