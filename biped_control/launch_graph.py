@@ -64,7 +64,16 @@ def load_graph_config(path: str | None) -> dict:
             'bag': get(g, 'bag', 'graph', 'bool'),
             'clock_every': get(g, 'clock_every', 'graph', 'int', lo=1, hi=1000, default=1),
             'push': None,
+            'gait_change': None,
+            'synergy_library': [str(x) for x in get(g, 'synergy_library', 'graph', 'list',
+                                                    default=[])],
         }
+        change = g.get('gait_change')
+        if change is not None:
+            gp = 'graph.gait_change'
+            cfg['gait_change'] = {'t': get(change, 't', gp, lo=0.0, hi=1e6),
+                                  'S': get(change, 'S', gp, lo=0.0, lo_open=True, hi=5.0),
+                                  'T': get(change, 'T', gp, lo=0.0, lo_open=True, hi=20.0)}
         steps = get(g, 'steps', 'graph', 'int', lo=0, hi=100000, default=0)
         cfg['steps'] = steps
         push = g.get('push')
@@ -91,16 +100,18 @@ def load_graph_config(path: str | None) -> dict:
 def node_plan(cfg: dict) -> list:
     """Return [(module, class name, node name, parameters)] of the graph."""
     common = {'synergy_file': cfg['synergy_file'], 'use_sim_time': True}
+    library = {'synergy_library': ','.join(cfg.get('synergy_library', []))}
     servo = {'bandwidth_hz': cfg['bandwidth_hz'],
              'frontal_bandwidth_hz': cfg['frontal_bandwidth_hz']}
     plan = [('plant_simulator', 'PlantSimulator', 'plant_simulator',
              {**common, 'use_sim_time': False, 'mode': cfg['timing'],
               'control_period': cfg['control_period'], 'duration': cfg['duration'],
               'clock_every': cfg['clock_every']}),
-            ('load_feedforward', 'LoadFeedforward', 'load_feedforward', {**common, **servo})]
+            ('load_feedforward', 'LoadFeedforward', 'load_feedforward',
+             {**common, **servo, **library})]
     for j in LEG_AND_TRUNK:
         plan.append(('function_generator', 'FunctionGenerator', f'fg_{j}',
-                     {**common, 'joint': j}))
+                     {**common, **library, 'joint': j}))
         plan.append(('joint_servo', 'JointServo', f'servo_{j}',      # servos run on stamps
                      {**common, **servo, 'use_sim_time': False, 'joint': j,
                       'control_period': cfg['control_period'],
@@ -209,21 +220,30 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
         ex = Executor()
         for n in nodes:
             ex.add_node(n)
-        pusher = None
-        if cfg.get('push'):
-            from geometry_msgs.msg import WrenchStamped
+        from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 
-            from .nodes.common import QOS_CONTROL
-            pusher = rclpy.create_node('scenario')
-            nodes.append(pusher)
-            ex.add_node(pusher)
-            push_pub = pusher.create_publisher(WrenchStamped, 'push', QOS_CONTROL)
+        from .nodes.common import QOS_CONTROL
+        pusher = rclpy.create_node('scenario')
+        nodes.append(pusher)
+        ex.add_node(pusher)
+        push_pub = pusher.create_publisher(WrenchStamped, 'push', QOS_CONTROL)
+        gait_pub = pusher.create_publisher(Vector3Stamped, 'gait_command', QOS_CONTROL)
+        changed = False
         t_wall = time.perf_counter()
         last = t_wall
         pushed = False
         while rclpy.ok() and not plant.finished:
             ex.spin_once(timeout_sec=0.1)
-            if pusher is not None and not pushed and plant.sim_time >= cfg['push']['t']:
+            gc = cfg.get('gait_change')
+            if gc and not changed and plant.sim_time >= gc['t']:
+                v = Vector3Stamped()
+                v.header.stamp = plant._stamp()
+                v.vector.x, v.vector.y = gc['S'], gc['T']
+                gait_pub.publish(v)
+                changed = True
+                log(f"  gait command S = {gc['S']:g}, T = {gc['T']:g} at t = "
+                    f'{plant.sim_time:.3f} s')
+            if cfg.get('push') and not pushed and plant.sim_time >= cfg['push']['t']:
                 w = WrenchStamped()
                 w.header.frame_id = cfg['push']['body']
                 w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = cfg['push']['force']
@@ -241,6 +261,8 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
                 'real_time_factor': plant.sim_time / wall if wall > 0 else None,
                 'fallen': bool(plant.fell), 'mode': 'composed', 'timing': cfg['timing'],
                 'tick_latency_s': plant.latency_percentiles(),
+                'switch_times': {n.get_name(): n.switch_time for n in nodes
+                                 if getattr(n, 'switch_time', None) is not None},
                 'executor': Executor.__name__}
     finally:
         for n in nodes:
@@ -248,6 +270,21 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
                 n.bag.close()
             n.destroy_node()
         rclpy.try_shutdown()
+
+
+def reference_program(cfg: dict, res: dict):
+    """Return the program the run should have followed: the synergy, or its schedule."""
+    syn = Synergy.load(cfg['synergy_file'])
+    gc = cfg.get('gait_change')
+    if not gc or not res.get('switch_times'):
+        return syn
+    from .schedule import GaitSchedule
+    sch = GaitSchedule(syn, 0.0)
+    new = [s for s in (Synergy.load(p) for p in cfg['synergy_library'])
+           if abs(s.meta['S'] - gc['S']) < 1e-6 and abs(s.meta['T'] - gc['T']) < 1e-6]
+    t_switch = next(iter(res['switch_times'].values()))
+    sch.request(t_switch - 1e-6, new[0])
+    return sch
 
 
 def main(argv=None) -> int:
@@ -285,11 +322,11 @@ def main(argv=None) -> int:
     res['config'] = cfg
     if bag is not None:
         from .recording import read_run, run_plots, tracking
-        syn = Synergy.load(cfg['synergy_file'])
+        syn = reference_program(cfg, res)
         run = read_run(bag)
         if len(run['t']):
             res['rms_joint_error_deg'] = dict(zip(COORDS, tracking(run, syn)['rms_deg'].tolist()))
-            run_plots(run, syn, out)
+            run_plots(run, Synergy.load(cfg['synergy_file']), out)
             from .model import BipedModel
             from .recording import measured_zmp, zmp_plot
             bm = BipedModel()

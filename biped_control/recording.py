@@ -147,8 +147,13 @@ def zmp_plot(run: dict, syn, bm, folder: Path) -> None:
 
 
 def tracking(run: dict, syn) -> dict:
-    """Return the RMS joint error (deg) of a run against the synergy's program, per drive."""
+    """Return the RMS joint error (deg) of a run against the program, per drive.
+
+    ``syn`` is a Synergy or a biped_control.schedule.GaitSchedule (S, T changed on the way).
+    """
     q_ref = syn.evaluate(run['t'])
+    if isinstance(q_ref, tuple):
+        q_ref = q_ref[0]
     err = np.degrees(run['q'] - q_ref)
     return {'rms_deg': np.sqrt(np.mean(err ** 2, axis=0)), 'q_ref': q_ref}
 

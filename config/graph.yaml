@@ -14,3 +14,6 @@ graph:
   steps: 0                  # walk this many steps (overrides duration) when > 0
   push: null                # a perturbation, e.g. {t: 3.0, body: trunk, force: [60.0, 0.0, 0.0]}
                             # (lasts the plant's push_duration, 0.1 s)
+  synergy_library: []       # synergy files of other (S, T) that gait_change may select
+  gait_change: null         # change S and T while walking, e.g. {t: 3.0, S: 0.9, T: 1.0}: every
+                            # generator switches at the next step boundary after t

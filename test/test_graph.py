@@ -117,3 +117,25 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
     left = subprocess.run(['pgrep', '-f', f'biped_control.nodes.*{level_file}'],
                           capture_output=True, text=True).stdout.split()
     assert not left, f'processes left running: {left}'
+
+
+def test_S_changed_while_walking(level_file, tmp_path):
+    """A gait command at t = 1.0 s: every generator switches at the step boundary 1.5 s."""
+    from biped_control.gait import KinematicProgram, load_gait
+    from biped_control.launch_graph import reference_program
+    from biped_control.model import BipedModel
+    from biped_control.synergy import synthesize
+    bm = BipedModel()
+    syn09, _ = synthesize(bm, KinematicProgram(bm, load_gait('level'), S=0.9))
+    lib = tmp_path / 'level_S0.9.npz'
+    syn09.save(lib)
+    cfg = _cfg(level_file, tmp_path, duration=3.0, synergy_library=[str(lib)],
+               gait_change={'t': 1.0, 'S': 0.9, 'T': 1.0})
+    res, run = _run(cfg, tmp_path / 'bag')
+    assert not res['fallen']
+    assert len(res['switch_times']) == 9                 # 8 generators + the feedforward
+    assert set(res['switch_times'].values()) == {1.5}
+    ref = reference_program(cfg, res)
+    late = run['t'] > 2.0                                # after the blend: the S = 0.9 program
+    err = np.degrees(run['q'][late] - ref.evaluate(run['t'][late])[0])
+    assert np.sqrt(np.mean(err ** 2)) < 2.5

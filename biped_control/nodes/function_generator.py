@@ -84,6 +84,7 @@ def switch_to(node, msg: Vector3Stamped) -> None:
     t_cmd = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
     node.switch_time = node.schedule.request(t_cmd, match[0])
     node.get_logger().info(f'S = {S:g}, T = {T:g} from t = {node.switch_time:.3f} s')
+    node.publish_window()           # the servos get the new program before the boundary
 
 
 def _duration(seconds: float) -> Duration:
