@@ -42,10 +42,9 @@ from ..schedule import GaitSchedule
 from ..synergy import Synergy
 from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
 
-PARAMS = (
+#: The parameters of every node that publishes a program ahead of the clock.
+PROGRAM_PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz written by synthesize_gait', read_only=True),
-    ParameterSpec('joint', 'l_knee', 'the joint whose program this generator produces',
-                  read_only=True, choices=COORDS),
     ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
                   lo=0.0, hi=1e9, read_only=True),
     ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
@@ -55,6 +54,10 @@ PARAMS = (
     ParameterSpec('points', 41, 'points per published window', lo=2, hi=10000),
     ParameterSpec('publish_period', 0.05, 'clock time (s) between two published windows',
                   lo=0.001, hi=10.0),
+)
+PARAMS = PROGRAM_PARAMS + (
+    ParameterSpec('joint', 'l_knee', 'the joint whose program this generator produces',
+                  read_only=True, choices=COORDS),
 )
 
 

@@ -39,7 +39,8 @@ from ..program import drive_servo_params, LoadProgram
 from ..servo import equivalent_input
 from ..synergy import Synergy
 from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
-from .function_generator import _duration, grid_start, make_schedule, switch_to
+from .function_generator import (_duration, grid_start, make_schedule, PROGRAM_PARAMS,
+                                 switch_to)
 
 SERVO_PARAMS = (
     ParameterSpec('bandwidth_hz', 5.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
@@ -61,18 +62,7 @@ def servo_bank(node, syn):
                               p['tau_a'], p['tau_max'] or None)
 
 
-PARAMS = (
-    ParameterSpec('synergy_file', '', 'synergy.npz written by synthesize_gait', read_only=True),
-    ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike', lo=0.0, hi=1e9,
-                  read_only=True),
-    ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
-                  'gait_command may select', read_only=True),
-    ParameterSpec('window', 0.2, 'length (s) of the program published ahead of the clock',
-                  lo=0.005, hi=10.0),
-    ParameterSpec('points', 41, 'points per published window', lo=2, hi=10000),
-    ParameterSpec('publish_period', 0.05, 'clock time (s) between two published windows',
-                  lo=0.001, hi=10.0),
-) + SERVO_PARAMS
+PARAMS = PROGRAM_PARAMS + SERVO_PARAMS
 
 
 class LoadFeedforward(BipedNode):
