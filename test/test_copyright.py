@@ -30,8 +30,7 @@ import re
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-TARGETS = ('biped_control', 'test', 'bench', 'setup.py')
+from lint_targets import python_files, REPO
 
 COPYRIGHT_RE = re.compile(r'# Copyright (\d{4})(-\d{4})? The biped_control Authors')
 LICENCE = """#
@@ -46,20 +45,6 @@ LICENCE = """#
 # WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
 # See the License for the specific language governing permissions and
 # limitations under the License.""".splitlines()
-
-
-def python_files(targets: tuple = TARGETS) -> list[Path]:
-    """Return the .py files under the existing ``targets`` of REPO (no caches, no hidden dirs)."""
-    out = []
-    for t in targets:
-        p = REPO / t
-        if p.is_file():
-            out.append(p)
-        elif p.is_dir():
-            out.extend(f for f in sorted(p.rglob('*.py'))
-                       if not any(part.startswith(('.', '__pycache__'))
-                                  for part in f.relative_to(p).parts))
-    return out
 
 
 def header_problem(path: Path) -> str | None:

@@ -27,8 +27,7 @@ import sys
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-TARGETS = ('biped_control', 'test', 'bench', 'setup.py')
+from lint_targets import REPO, TARGETS
 
 
 def flake8_report(paths: list[Path]) -> list[str]:

@@ -31,8 +31,7 @@ import pydocstyle
 from pydocstyle.config import ConfigurationParser
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-TARGETS = ('biped_control', 'test', 'bench', 'setup.py')
+from lint_targets import python_files, REPO
 
 #: ament_pep257's default ignore list (ament_pep257/main.py, ``_ament_ignore``).
 AMENT_IGNORE = ('D100', 'D101', 'D102', 'D103', 'D104', 'D105', 'D106', 'D107',
@@ -41,20 +40,6 @@ AMENT_IGNORE = ('D100', 'D101', 'D102', 'D103', 'D104', 'D105', 'D106', 'D107',
 IGNORE = AMENT_IGNORE + ('D213',)
 #: pydocstyle's CLI default (ament_pep257 gets it through pydocstyle's ConfigurationParser).
 PROPERTY_DECORATORS = set(ConfigurationParser.DEFAULT_PROPERTY_DECORATORS.split(','))
-
-
-def python_files(targets: tuple = TARGETS) -> list[Path]:
-    """Return the .py files under the existing ``targets`` of REPO (no caches, no hidden dirs)."""
-    out = []
-    for t in targets:
-        p = REPO / t
-        if p.is_file():
-            out.append(p)
-        elif p.is_dir():
-            out.extend(f for f in sorted(p.rglob('*.py'))
-                       if not any(part.startswith(('.', '__pycache__'))
-                                  for part in f.relative_to(p).parts))
-    return out
 
 
 def pep257_report(files: list[Path]) -> list[str]:
