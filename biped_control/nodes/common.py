@@ -54,10 +54,8 @@ class ParameterSpec:
         d = ParameterDescriptor(description=self.description, read_only=self.read_only)
         if self.choices:
             d.additional_constraints = 'one of: ' + ', '.join(self.choices)
-        if self.lo is not None and self.hi is not None:
-            if isinstance(self.default, bool):
-                pass
-            elif isinstance(self.default, int):
+        if self.lo is not None and self.hi is not None and not isinstance(self.default, bool):
+            if isinstance(self.default, int):
                 d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi),
                                                 step=0)]
             elif isinstance(self.default, float):
