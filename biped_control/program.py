@@ -28,6 +28,7 @@
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from typing import Sequence
 
 import numpy as np
@@ -56,10 +57,30 @@ class ProgramWindow:
             raise ValueError('a program window holds NaN or inf')
         if np.any(np.diff(self.t) <= 0):
             raise ValueError('the times of a program window must increase')
+        # plain floats for the per-tick scalar path (value): numpy scalar arithmetic costs
+        # about ten times more than Python's at this size
+        self._tl = self.t.tolist()
+        self._q0 = self.q[:, 0].tolist()
+        self._v0 = self.dq[:, 0].tolist()
 
     def covers(self, t: float) -> bool:
         """Return whether t lies within the window."""
         return self.t[0] <= t <= self.t[-1]
+
+    def value(self, t: float) -> float:
+        """Return the position of channel 0 at t (cubic Hermite, clamped), as a float.
+
+        The same interpolant as :meth:`at`, in plain Python: a servo evaluates it every tick.
+        """
+        tl = self._tl
+        t = min(max(t, tl[0]), tl[-1])
+        k = min(max(bisect_left(tl, t) - 1, 0), len(tl) - 2)
+        h = tl[k + 1] - tl[k]
+        s = (t - tl[k]) / h
+        s2 = s * s
+        s3 = s2 * s
+        return ((2 * s3 - 3 * s2 + 1) * self._q0[k] + (s3 - 2 * s2 + s) * h * self._v0[k]
+                + (-2 * s3 + 3 * s2) * self._q0[k + 1] + (s3 - s2) * h * self._v0[k + 1])
 
     def at(self, t: float) -> tuple:
         """Return (positions, velocities) at t by cubic Hermite interpolation (clamped)."""

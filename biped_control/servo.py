@@ -137,8 +137,16 @@ class PneumaticServo:
     def reset(self, torque0: ArrayLike | None = None) -> None:
         """Reset the torque state to ``torque0`` (default: the constructor's value), clipped."""
         t0 = self._t0 if torque0 is None else torque0
-        tm = self.params.tau_max
+        p = self.params
+        tm = p.tau_max
         self.torque = np.clip(np.asarray(t0, dtype=float), -tm, tm)
+        # one drive (a joint_servo node): the same law in plain floats, ten times cheaper
+        self._scalar = self.torque.ndim == 0 and all(
+            np.ndim(v) == 0 for v in (p.kp, p.kd, p.tau_a, p.tau_max)) and p.rate_max is None
+        if self._scalar:
+            self._kp, self._kd, self._tm = float(p.kp), float(p.kd), float(p.tau_max)
+            self._ta = float(p.tau_a)
+            self._dt = None
 
     def command(self, u: ArrayLike, phi: ArrayLike, dphi: ArrayLike,
                 dM: ArrayLike = 0.0) -> np.ndarray:
@@ -157,6 +165,13 @@ class PneumaticServo:
         """
         if not dt > 0:
             raise ValueError(f'dt must be positive, got {dt}')
+        if self._scalar and type(u) is type(phi) is type(dphi) is type(dM) is float:
+            if dt != self._dt:
+                self._dt, self._decay = dt, math.exp(-dt / self._ta)
+            cmd = self._kp * (u - phi) - self._kd * dphi + dM
+            new = cmd + (float(self.torque) - cmd) * self._decay
+            self.torque = min(max(new, -self._tm), self._tm)
+            return self.torque
         p = self.params
         cmd = self.command(u, phi, dphi, dM)
         decay = np.exp(-dt / np.asarray(p.tau_a, float))

@@ -33,6 +33,15 @@ def test_hermite_window_is_exact_for_cubics():
     assert w.covers(1.1) and not w.covers(1.3)
 
 
+def test_scalar_value_is_the_same_interpolant():
+    """ProgramWindow.value (the servo's per-tick path) agrees with at() on and off the knots."""
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.002, 0.01, 12))
+    w = ProgramWindow(t, np.sin(7 * t), 7 * np.cos(7 * t))
+    for x in np.concatenate([t, rng.uniform(t[0] - 0.01, t[-1] + 0.01, 50)]):
+        assert w.value(float(x)) == pytest.approx(float(w.at(float(x))[0][0]), abs=1e-14)
+
+
 @pytest.mark.parametrize('times, q, why', [
     ([0.0], [0.0], 'at least two'),
     ([0.0, 0.1], [0.0, float('nan')], 'NaN'),

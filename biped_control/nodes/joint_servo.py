@@ -33,6 +33,7 @@ effort = [torque]).
 
 from __future__ import annotations
 
+from array import array
 import math
 
 from sensor_msgs.msg import JointState
@@ -95,6 +96,7 @@ class JointServo(BipedNode):
         self.ticks = 0
         self.counters.update(program_missing=0, feedforward_missing=0)
         self.cmd = self.create_publisher(JointState, 'joint_commands', QOS_CONTROL)
+        self._out = JointState(name=[self.joint])
         self.create_subscription(JointTrajectory, f'program/{self.joint}', self.on_program,
                                  QOS_PROGRAM)
         self.create_subscription(JointTrajectory, 'feedforward', self.on_feedforward,
@@ -149,17 +151,22 @@ class JointServo(BipedNode):
         self.dM = v
 
     def on_state(self, msg: JointState) -> None:
-        """One control tick: compute and publish the torque for the measured state."""
-        names = list(msg.name)
-        if self.joint not in names or len(msg.position) != len(names) \
-                or len(msg.velocity) != len(names):
+        """One control tick: compute and publish the torque for the measured state.
+
+        This runs once per tick in each of the 8 servos, so it is kept to plain floats
+        (ProgramWindow.value, the servo's scalar law) and one reused output message.
+        """
+        names = msg.name
+        n = len(names)
+        if self.joint not in names or len(msg.position) != n or len(msg.velocity) != n:
             return self.reject('joint_states: names, positions and velocities do not match')
         i = names.index(self.joint)
         phi, dphi = msg.position[i], msg.velocity[i]
         if not (math.isfinite(phi) and math.isfinite(dphi)):
             return self.reject('joint_states: NaN or inf')
-        t = _stamp(msg)
-        if self.t_prev is not None and t == self.t_prev and self.last is not None:
+        stamp = msg.header.stamp
+        t = stamp.sec + stamp.nanosec * 1e-9
+        if t == self.t_prev and self.last is not None:
             self.cmd.publish(self.last)      # a repeated tick: answer again, do not step
             return
         dt = self.p['control_period'] if self.t_prev is None or t <= self.t_prev \
@@ -167,18 +174,18 @@ class JointServo(BipedNode):
         if self.program is None or not self.program.covers(t):
             self.counters['program_missing'] += 1
             return
-        u, _ = self.program.at(t)
+        u = self.program.value(t)
         if self.p['use_feedforward']:
             if self.feedforward is None or not self.feedforward.covers(t):
                 self.counters['feedforward_missing'] += 1   # no answer: a lock-step plant
                 return                                      # repeats the tick
-            u = u + self.feedforward.at(t)[0]
-        dM = self.dM if self.p['use_compensation'] else 0.0
-        tau = self.servo.step(dt, float(u[0]), phi, dphi, dM)
+            u += self.feedforward.value(t)
+        tau = self.servo.step(dt, u, phi, dphi, self.dM if self.p['use_compensation'] else 0.0)
         self.t_prev = t
         self.ticks += 1
-        out = JointState(name=[self.joint], effort=[float(tau)])
-        out.header.stamp = msg.header.stamp
+        out = self._out
+        out.effort = array('d', (tau,))
+        out.header.stamp = stamp
         self.last = out
         self.cmd.publish(out)
 
