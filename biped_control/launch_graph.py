@@ -30,6 +30,7 @@ import math
 import os
 from pathlib import Path
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -62,7 +63,7 @@ def load_graph_config(path: str | None) -> dict:
             'frontal_bandwidth_hz': get(g, 'frontal_bandwidth_hz', 'graph', lo=0.1, hi=20.0),
             'out': get(g, 'out', 'graph', 'str'),
             'bag': get(g, 'bag', 'graph', 'bool'),
-            'clock_every': get(g, 'clock_every', 'graph', 'int', lo=1, hi=1000, default=1),
+            'clock_period': get(g, 'clock_period', 'graph', lo=0.0, hi=0.05, default=0.02),
             'push': None,
             'gait_change': None,
             'synergy_library': [str(x) for x in get(g, 'synergy_library', 'graph', 'list',
@@ -97,71 +98,186 @@ def load_graph_config(path: str | None) -> dict:
     return cfg
 
 
+def clock_every(cfg: dict) -> int:
+    """Return the plant's ``clock_every``: /clock every ``clock_period`` s (at least every tick).
+
+    Only the program publishers (function generators, load feedforward) read /clock, and they
+    need it at their publish period, not every tick: each /clock message costs one callback in
+    each of them (nine processes in processes mode).
+    """
+    return max(1, int(round(cfg['clock_period'] / cfg['control_period'])))
+
+
 def node_plan(cfg: dict) -> list:
     """Return [(module, class name, node name, parameters)] of the graph."""
-    common = {'synergy_file': cfg['synergy_file'], 'use_sim_time': True}
+    # no node needs ROS sim time: the plant stamps every message with its tick, the servos and
+    # feedback blocks run on those stamps, and the program publishers on /clock messages
+    common = {'synergy_file': cfg['synergy_file'], 'use_sim_time': False}
     library = {'synergy_library': ','.join(cfg.get('synergy_library', []))}
     servo = {'bandwidth_hz': cfg['bandwidth_hz'],
              'frontal_bandwidth_hz': cfg['frontal_bandwidth_hz']}
     plan = [('plant_simulator', 'PlantSimulator', 'plant_simulator',
-             {**common, 'use_sim_time': False, 'mode': cfg['timing'],
+             {**common, 'mode': cfg['timing'],
               'control_period': cfg['control_period'], 'duration': cfg['duration'],
-              'clock_every': cfg['clock_every']}),
+              'clock_every': clock_every(cfg)}),
             ('load_feedforward', 'LoadFeedforward', 'load_feedforward',
              {**common, **servo, **library})]
     for j in LEG_AND_TRUNK:
         plan.append(('function_generator', 'FunctionGenerator', f'fg_{j}',
                      {**common, **library, 'joint': j}))
-        plan.append(('joint_servo', 'JointServo', f'servo_{j}',      # servos run on stamps
-                     {**common, **servo, 'use_sim_time': False, 'joint': j,
+        plan.append(('joint_servo', 'JointServo', f'servo_{j}',
+                     {**common, **servo, 'joint': j,
                       'control_period': cfg['control_period'],
                       'use_feedforward': cfg['feedforward'],
                       'use_compensation': cfg['compensation'] != 'none'}))
     if cfg['compensation'] != 'none':
         plan.append(('transducer_feedback', 'TransducerFeedback', 'transducer_feedback',
-                     {**common, 'use_sim_time': False}))
+                     {**common, **library}))
         plan.append(('compensator', 'CompensatorNode', 'compensator',
-                     {**common, 'use_sim_time': False, 'mode': cfg['compensation']}))
+                     {**common, **library, 'mode': cfg['compensation']}))
     return plan
 
 
 def _ros_value(v) -> str:
+    """Return ``v`` as the YAML value of a ``-p name:=value`` override."""
     if isinstance(v, bool):
         return 'true' if v else 'false'
+    if v == '':
+        return "''"
     return str(v)
 
 
-def run_processes(cfg: dict, log=print) -> int:
-    """Start one process per node; stop all on Ctrl-C or when one dies; return the status."""
+#: The nodes that subscribe ``gait_command`` (the scenario waits for all of them).
+GAIT_FOLLOWERS = ('function_generator', 'load_feedforward', 'transducer_feedback',
+                  'compensator')
+
+
+def make_scenario(cfg: dict, plan: list, log=print, context_kwargs: dict | None = None):
+    """Return the launcher's own node: it sends the scenario's events, stamped with their time.
+
+    A push (geometry_msgs/WrenchStamped on ``push``) and a change of S and T
+    (geometry_msgs/Vector3Stamped on ``gait_command``) are each published once, as soon as all
+    their subscribers are matched (the plant; every generator and the feedforward), stamped
+    with the scenario's time: the plant applies a push from its stamp on and the generators
+    switch at the step boundary after theirs, so when the event was sent does not matter and
+    a lock-step run repeats exactly, in either mode.  The node also collects the nodes'
+    diagnostics (``switch_time``, and the plant's progress in processes mode).
+    """
+    from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.clock import Clock, ClockType
+    from rclpy.node import Node
+
+    from .nodes.common import QOS_CONTROL
+
+    node = Node('scenario', **(context_kwargs or {}))
+    node.events = []                  # [publisher, message, subscribers needed, description]
+    node.diagnostics = {}             # node name -> {key: value} of its newest status
+
+    def stamped(msg, t):
+        ns = int(round(t * 1e9))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        return msg
+
+    if cfg.get('push'):
+        pu = cfg['push']
+        w = stamped(WrenchStamped(), pu['t'])
+        w.header.frame_id = pu['body']
+        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = pu['force']
+        node.events.append([node.create_publisher(WrenchStamped, 'push', QOS_CONTROL), w, 1,
+                            f"push {pu['force']} N on {pu['body']} at t = {pu['t']:g} s"])
+    if cfg.get('gait_change'):
+        gc = cfg['gait_change']
+        v = stamped(Vector3Stamped(), gc['t'])
+        v.vector.x, v.vector.y = gc['S'], gc['T']
+        need = sum(1 for mod, *_ in plan if mod in GAIT_FOLLOWERS)
+        node.events.append([node.create_publisher(Vector3Stamped, 'gait_command', QOS_CONTROL),
+                            v, need, f"gait command S = {gc['S']:g}, T = {gc['T']:g} "
+                            f"stamped t = {gc['t']:g} s"])
+
+    def send():
+        for ev in list(node.events):
+            pub, msg, need, what = ev
+            if pub.get_subscription_count() >= need:
+                pub.publish(msg)
+                node.events.remove(ev)
+                log(f'  sent {what}')
+
+    def on_diag(msg):
+        for st in msg.status:
+            node.diagnostics[st.name.lstrip('/')] = {kv.key: kv.value for kv in st.values}
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS_CONTROL)
+    node.create_timer(0.02, send, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return node
+
+
+def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
+                  result_file: Path | None = None) -> dict:
+    """Start one process per node; stop all on Ctrl-C or when one dies; return the result.
+
+    The launcher itself runs the scenario node (and the recorder, with ``bag_path``); the plant
+    writes its tick count, sim and wall time to ``result_file`` when it reaches the duration.
+    ``status`` in the result: 0 upright at the end, 1 fallen or a node died, 130 interrupted.
+    """
+    import rclpy
+
+    from .nodes.common import make_executor
     procs = []
     env = dict(os.environ)
+    plan = node_plan(cfg)
+    rclpy.init()
+    nodes = []
+    res = {'mode': 'processes', 'timing': cfg['timing'], 'status': 1, 'died': None}
     try:
-        for mod, _, name, params in node_plan(cfg):
+        scenario = make_scenario(cfg, plan, log)
+        nodes.append(scenario)
+        if bag_path is not None:
+            nodes.append(make_recorder({}, bag_path))
+        ex = make_executor()
+        for n in nodes:
+            ex.add_node(n)
+        for mod, _, name, params in plan:
             if mod == 'plant_simulator':
                 params = {**params, 'exit_when_done': True}
+                if result_file is not None:
+                    params['result_file'] = str(result_file)
             cmd = [sys.executable, '-m', f'biped_control.nodes.{mod}', '--ros-args',
                    '-r', f'__node:={name}']
             for k, v in params.items():
                 cmd += ['-p', f'{k}:={_ros_value(v)}']
             procs.append((name, subprocess.Popen(cmd, env=env)))
         log(f'launch_graph: {len(procs)} processes started')
-        t0 = time.monotonic()
+        t0 = last = time.monotonic()
         limit = cfg['duration'] * 50 + 60 if cfg['duration'] else math.inf
-        while time.monotonic() - t0 < limit:
+        while time.monotonic() - t0 < limit and rclpy.ok():
+            ex.spin_once(timeout_sec=0.05)
             for name, p in procs:
                 rc = p.poll()
-                if rc is not None:
-                    if name == 'plant_simulator' and rc in (0, 3):
-                        log('launch_graph: the plant reached the end of the scenario'
-                            + (' (fallen)' if rc == 3 else ''))
-                        return 0 if rc == 0 else 1
+                if rc is None:
+                    continue
+                if name == 'plant_simulator' and rc in (0, 3):
+                    log('launch_graph: the plant reached the end of the scenario'
+                        + (' (fallen)' if rc == 3 else ''))
+                    res['status'] = 0 if rc == 0 else 1
+                else:
                     log(f'launch_graph: {name} died (exit status {rc}); stopping the rest')
-                    return 1
-            time.sleep(0.2)
-        return 0
+                    res['died'] = name
+                return res
+            if time.monotonic() - last > 2.0:
+                last = time.monotonic()
+                d = scenario.diagnostics.get('plant_simulator', {})
+                if d:
+                    log(f"  t = {float(d.get('sim_time', 0)):.2f} s sim, {d.get('ticks')} "
+                        'ticks')
+        if not rclpy.ok():
+            raise KeyboardInterrupt
+        res['status'] = 0
+        return res
     except KeyboardInterrupt:
         log('launch_graph: interrupted; stopping every node')
-        return 130
+        res['status'] = 130
+        return res
     finally:
         for _, p in procs:
             if p.poll() is None:
@@ -172,23 +288,48 @@ def run_processes(cfg: dict, log=print) -> int:
                 p.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 p.kill()
+                p.wait()
+        res['switch_times'] = {n: float(d['switch_time'])
+                               for n, d in scenario.diagnostics.items()
+                               if d.get('switch_time') not in (None, 'None')} \
+            if nodes else {}
+        if result_file is not None and Path(result_file).exists():
+            res.update(json.loads(Path(result_file).read_text()))
+        for n in nodes:
+            if hasattr(n, 'bag'):
+                n.bag.close()
+            n.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _cdr_stamp_ns(data: bytes) -> int:
+    """Return the header stamp (ns) of a serialized message whose first field is a Header."""
+    sec, nsec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nsec
 
 
 def make_recorder(context_kwargs: dict, bag_path: Path):
-    """Return a node that writes every RECORDED topic, raw, to an MCAP bag on sim time."""
+    """Return a node that writes every RECORDED topic, raw, to an MCAP bag.
+
+    The bag time of a message is its header stamp (the plant's tick); a message without a
+    header (foot_forces, transducer_feedback) gets the newest stamp seen, i.e. its tick's, since
+    the plant publishes its stamped messages of a tick first.  So the recorder needs no
+    /clock and the bag holds every tick exactly, whatever the /clock rate.
+    """
     from rclpy.node import Node
-    from rclpy.parameter import Parameter
     import importlib
 
     from .nodes.common import QOS_CONTROL
-    from .recording import BagWriter, RECORDED
+    from .recording import BagWriter, RECORDED, STAMPED
 
-    node = Node('recorder', parameter_overrides=[Parameter('use_sim_time', value=True)],
-                **context_kwargs)
+    node = Node('recorder', **context_kwargs)
     node.bag = BagWriter(bag_path)
+    node.newest_ns = 0
     for topic, ty in RECORDED.items():
-        def cb(data, topic=topic):
-            node.bag.write(topic, node.get_clock().now().nanoseconds, data)
+        def cb(data, topic=topic, stamped=ty in STAMPED):
+            if stamped:
+                node.newest_ns = _cdr_stamp_ns(data)
+            node.bag.write(topic, node.newest_ns, data)
         pkg, _, name = ty.split('/')
         msg_type = getattr(importlib.import_module(f'{pkg}.msg'), name)
         node.create_subscription(msg_type, topic, cb, QOS_CONTROL, raw=True)
@@ -200,70 +341,41 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
     import importlib
 
     import rclpy
+    from rclpy.clock import Clock, ClockType
     from rclpy.parameter import Parameter
-    try:
-        from rclpy.experimental import EventsExecutor as Executor
-    except ImportError:                                  # pragma: no cover - older rclpy
-        from rclpy.executors import SingleThreadedExecutor as Executor
+
+    from .nodes.common import make_executor, spin_until
     rclpy.init()
     nodes = []
     try:
-        for mod, cls, name, params in node_plan(cfg):
+        plan = node_plan(cfg)
+        for mod, cls, name, params in plan:
             k = getattr(importlib.import_module(f'biped_control.nodes.{mod}'), cls)
             over = [Parameter(n, value=v) for n, v in params.items()]
             remap = ['--ros-args', '-r', f'__node:={name}']
             nodes.append(k(parameter_overrides=over, cli_args=remap))
         plant = nodes[0]
-        recorder = make_recorder({}, bag_path) if bag_path is not None else None
-        if recorder is not None:
-            nodes.append(recorder)
-        ex = Executor()
+        if bag_path is not None:
+            nodes.append(make_recorder({}, bag_path))
+        nodes.append(make_scenario(cfg, plan, log))
+        ex = make_executor()
         for n in nodes:
             ex.add_node(n)
-        from geometry_msgs.msg import Vector3Stamped, WrenchStamped
-
-        from .nodes.common import QOS_CONTROL
-        pusher = rclpy.create_node('scenario')
-        nodes.append(pusher)
-        ex.add_node(pusher)
-        push_pub = pusher.create_publisher(WrenchStamped, 'push', QOS_CONTROL)
-        gait_pub = pusher.create_publisher(Vector3Stamped, 'gait_command', QOS_CONTROL)
-        changed = False
         t_wall = time.perf_counter()
-        last = t_wall
-        pushed = False
-        while rclpy.ok() and not plant.finished:
-            ex.spin_once(timeout_sec=0.1)
-            gc = cfg.get('gait_change')
-            if gc and not changed and plant.sim_time >= gc['t']:
-                v = Vector3Stamped()
-                v.header.stamp = plant._stamp()
-                v.vector.x, v.vector.y = gc['S'], gc['T']
-                gait_pub.publish(v)
-                changed = True
-                log(f"  gait command S = {gc['S']:g}, T = {gc['T']:g} at t = "
-                    f'{plant.sim_time:.3f} s')
-            if cfg.get('push') and not pushed and plant.sim_time >= cfg['push']['t']:
-                w = WrenchStamped()
-                w.header.frame_id = cfg['push']['body']
-                w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = cfg['push']['force']
-                push_pub.publish(w)
-                pushed = True
-                log(f"  push {cfg['push']['force']} N on {cfg['push']['body']} at "
-                    f't = {plant.sim_time:.3f} s')
-            now = time.perf_counter()
-            if now - last > 2.0:
-                last = now
-                log(f'  t = {plant.sim_time:.2f} s sim, {plant.tick} ticks, '
-                    f'{plant.sim_time / (now - t_wall):.2f}x real time')
+
+        def progress():
+            w = plant.stepping_wall_s()
+            log(f'  t = {plant.sim_time:.2f} s sim, {plant.tick} ticks'
+                + (f', {plant.sim_time / w:.2f}x real time' if w else ''))
+
+        nodes[-1].create_timer(2.0, progress, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        spin_until(ex, plant.done)
         wall = time.perf_counter() - t_wall
-        return {'ticks': plant.tick, 'sim_time': plant.sim_time, 'wall_s': wall,
-                'real_time_factor': plant.sim_time / wall if wall > 0 else None,
-                'fallen': bool(plant.fell), 'mode': 'composed', 'timing': cfg['timing'],
-                'tick_latency_s': plant.latency_percentiles(),
+        return {**plant.result(), 'launch_wall_s': wall, 'mode': 'composed',
+                'timing': cfg['timing'],
                 'switch_times': {n.get_name(): n.switch_time for n in nodes
                                  if getattr(n, 'switch_time', None) is not None},
-                'executor': Executor.__name__}
+                'executor': type(ex).__name__}
     finally:
         for n in nodes:
             if hasattr(n, 'bag'):
@@ -272,19 +384,40 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
         rclpy.try_shutdown()
 
 
-def reference_program(cfg: dict, res: dict):
-    """Return the program the run should have followed: the synergy, or its schedule."""
+def reference_program(cfg: dict):
+    """Return the program the run should have followed: the synergy, or its schedule.
+
+    With a gait change the schedule switches at the step boundary after the command's stamp,
+    as every generator does (biped_control.schedule.GaitSchedule.request).
+    """
     syn = Synergy.load(cfg['synergy_file'])
     gc = cfg.get('gait_change')
-    if not gc or not res.get('switch_times'):
+    if not gc:
         return syn
     from .schedule import GaitSchedule
     sch = GaitSchedule(syn, 0.0)
     new = [s for s in (Synergy.load(p) for p in cfg['synergy_library'])
            if abs(s.meta['S'] - gc['S']) < 1e-6 and abs(s.meta['T'] - gc['T']) < 1e-6]
-    t_switch = next(iter(res['switch_times'].values()))
-    sch.request(t_switch - 1e-6, new[0])
+    if new:
+        sch.request(gc['t'], new[0])
     return sch
+
+
+def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
+    """Add the tracking error and the ZMP figures of the recorded run to ``res``; plot them."""
+    from .model import BipedModel
+    from .recording import measured_zmp, read_run, run_plots, tracking, zmp_plot
+    ref = reference_program(cfg)
+    run = read_run(bag)
+    if len(run['t']):
+        res['rms_joint_error_deg'] = dict(zip(COORDS, tracking(run, ref)['rms_deg'].tolist()))
+        run_plots(run, Synergy.load(cfg['synergy_file']), out)
+        bm = BipedModel()
+        zmp_plot(run, ref, bm, out)
+        z = measured_zmp(run, bm)
+        res['ticks_with_a_foot_on_an_edge'] = float(np.mean(
+            [not (lo[:3].all() or lo[3:].all()) for lo in z['loaded']]))
+    return res
 
 
 def main(argv=None) -> int:
@@ -305,6 +438,8 @@ def main(argv=None) -> int:
         cfg['duration'] = a.duration
     try:
         syn = Synergy.load(cfg['synergy_file'])
+        for path in cfg['synergy_library']:
+            Synergy.load(path)
     except ValueError as exc:
         print(f'launch_graph: error: {exc} (make it with synthesize_gait)', file=sys.stderr)
         return 2
@@ -312,32 +447,26 @@ def main(argv=None) -> int:
         cfg['duration'] = cfg['steps'] * syn.period / 2      # a step is half a period
     out = Path(cfg['out']) / time.strftime('%Y%m%d-%H%M%S')
     out.mkdir(parents=True, exist_ok=True)
-    if cfg['mode'] == 'processes':
-        status = run_processes(cfg)
-        (out / 'summary.json').write_text(json.dumps({'mode': 'processes', 'status': status,
-                                                      'config': cfg}, indent=2))
-        return status
     bag = out / 'bag' if cfg['bag'] else None
-    res = run_composed(cfg, bag_path=bag)
+    try:
+        if cfg['mode'] == 'processes':
+            res = run_processes(cfg, bag_path=bag, result_file=out / 'plant_result.json')
+        else:
+            res = run_composed(cfg, bag_path=bag)
+            res['status'] = 1 if res['fallen'] else 0
+    except KeyboardInterrupt:
+        print('launch_graph: interrupted', file=sys.stderr)
+        return 130
     res['config'] = cfg
-    if bag is not None:
-        from .recording import read_run, run_plots, tracking
-        syn = reference_program(cfg, res)
-        run = read_run(bag)
-        if len(run['t']):
-            res['rms_joint_error_deg'] = dict(zip(COORDS, tracking(run, syn)['rms_deg'].tolist()))
-            run_plots(run, Synergy.load(cfg['synergy_file']), out)
-            from .model import BipedModel
-            from .recording import measured_zmp, zmp_plot
-            bm = BipedModel()
-            zmp_plot(run, syn, bm, out)
-            z = measured_zmp(run, bm)
-            res['ticks_with_a_foot_on_an_edge'] = float(np.mean(
-                [not (lo[:3].all() or lo[3:].all()) for lo in z['loaded']]))
+    if bag is not None and bag.exists() and res['status'] != 130:
+        summarize(cfg, res, bag, out)
     (out / 'summary.json').write_text(json.dumps(res, indent=2, default=float))
-    print(f"launch_graph: {res['sim_time']:.2f} s walked in {res['wall_s']:.1f} s "
-          f"({res['real_time_factor']:.2f}x real time), fallen = {res['fallen']} -> {out}")
-    return 1 if res['fallen'] else 0
+    if res.get('sim_time') is not None and res.get('real_time_factor'):
+        print(f"launch_graph: {res['sim_time']:.2f} s walked in {res['wall_s']:.1f} s "
+              f"({res['real_time_factor']:.2f}x real time), fallen = {res['fallen']} -> {out}")
+    else:
+        print(f"launch_graph: stopped (status {res['status']}) -> {out}")
+    return res['status']
 
 
 if __name__ == '__main__':

@@ -26,16 +26,20 @@ from pathlib import Path
 
 import numpy as np
 
-#: The topics a run records, with their ROS 2 message types.
+#: The topics a run records, with their ROS 2 message types.  Not joint_commands: the torques
+#: applied over a tick are the effort of the next joint_states, and recording the 8 commands
+#: would cost the recorder 8 callbacks per tick.
 RECORDED = {
     'joint_states': 'sensor_msgs/msg/JointState',
-    'joint_commands': 'sensor_msgs/msg/JointState',
     'foot_forces': 'std_msgs/msg/Float64MultiArray',
     'imu': 'sensor_msgs/msg/Imu',
     'base_pose': 'geometry_msgs/msg/PoseStamped',
     'compensation': 'sensor_msgs/msg/JointState',
     'transducer_feedback': 'std_msgs/msg/Float64MultiArray',
 }
+
+#: The recorded types whose first field is a std_msgs/Header (the recorder's bag time).
+STAMPED = ('sensor_msgs/msg/JointState', 'sensor_msgs/msg/Imu', 'geometry_msgs/msg/PoseStamped')
 
 
 class BagWriter:

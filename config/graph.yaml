@@ -4,6 +4,8 @@ graph:
   mode: composed            # composed: all nodes in one process; processes: one per node
   timing: lockstep          # lockstep: the plant steps when all 8 servo commands arrived; realtime
   control_period: 0.002     # s, one control tick (an integer number of physics steps)
+  clock_period: 0.02        # s between /clock messages (at most one per tick): only the program
+                            # publishers run on sim time, and they need it at their publish period
   duration: 10.0            # s of sim time to walk
   feedforward: true         # superimpose K_j(t) on phi_j(t) (the load feedforward of Fig. 18)
   compensation: none        # none | gyro | transducer | auto (the compensating-moment block)

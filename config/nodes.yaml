@@ -17,7 +17,7 @@ plant_simulator:
 load_feedforward:
   ros__parameters:
     window: 0.2
-    publish_period: 0.05
+    publish_period: 0.1
     bandwidth_hz: 5.0
     frontal_bandwidth_hz: 1.0
 transducer_feedback:
@@ -33,42 +33,42 @@ fg_l_ankle_pitch:
   ros__parameters:
     joint: l_ankle_pitch
     window: 0.2
-    publish_period: 0.05
+    publish_period: 0.1
 fg_l_knee:
   ros__parameters:
     joint: l_knee
     window: 0.2
-    publish_period: 0.05
+    publish_period: 0.1
 fg_l_hip_pitch:
   ros__parameters:
     joint: l_hip_pitch
     window: 0.2
-    publish_period: 0.05
+    publish_period: 0.1
 fg_r_ankle_pitch:
   ros__parameters:
     joint: r_ankle_pitch
     window: 0.2
-    publish_period: 0.05
+    publish_period: 0.1
 fg_r_knee:
   ros__parameters:
     joint: r_knee
     window: 0.2
-    publish_period: 0.05
+    publish_period: 0.1
 fg_r_hip_pitch:
   ros__parameters:
     joint: r_hip_pitch
     window: 0.2
-    publish_period: 0.05
+    publish_period: 0.1
 fg_trunk_pitch:
   ros__parameters:
     joint: trunk_pitch
     window: 0.2
-    publish_period: 0.05
+    publish_period: 0.1
 fg_frontal:
   ros__parameters:
     joint: frontal
     window: 0.2
-    publish_period: 0.05
+    publish_period: 0.1
 servo_l_ankle_pitch:
   ros__parameters:
     use_sim_time: false

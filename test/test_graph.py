@@ -135,7 +135,7 @@ def test_S_changed_while_walking(level_file, tmp_path):
     assert not res['fallen']
     assert len(res['switch_times']) == 9                 # 8 generators + the feedforward
     assert set(res['switch_times'].values()) == {1.5}
-    ref = reference_program(cfg, res)
+    ref = reference_program(cfg)
     late = run['t'] > 2.0                                # after the blend: the S = 0.9 program
     err = np.degrees(run['q'][late] - ref.evaluate(run['t'][late])[0])
     assert np.sqrt(np.mean(err ** 2)) < 2.5

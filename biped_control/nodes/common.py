@@ -24,9 +24,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 
 #: The control path (commands, states, feedback): reliable, so that lock-step loses nothing;
 #: a short queue, since only the newest sample matters.
@@ -129,6 +131,33 @@ class BipedNode(Node):
         self._diag.publish(arr)
 
 
+def make_executor(context=None):
+    """Return the executor every biped_control process spins: rclpy's EventsExecutor.
+
+    It dispatches a callback about ten times cheaper than SingleThreadedExecutor on this
+    machine (bench/bench_executor_floor.py, docs/benchmarks.md): the lock-step graph pays
+    some twenty callbacks per control tick.  SingleThreadedExecutor where it is missing.
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:                                  # pragma: no cover - older rclpy
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
+def spin_until(executor, future=None, slice_s: float = 0.5) -> None:
+    """Spin ``executor`` until ``future`` is done (None: until the context shuts down).
+
+    Always in slices with a timeout: rclpy 7.1's EventsExecutor busy-waits (a full core) in
+    ``spin()`` and in ``spin_until_future_complete`` without a timeout, and may miss a future
+    completed by one of its own callbacks; with a timeout it sleeps while idle and handles
+    SIGINT / SIGTERM (ExternalShutdownException).
+    """
+    target = future if future is not None else Future()
+    while rclpy.ok() and not target.done():
+        executor.spin_until_future_complete(target, timeout_sec=slice_s)
+
+
 def usage(doc: str, specs: Sequence[ParameterSpec]) -> str:
     """Return the --help text of a node: its docstring and its parameter table."""
     lines = [doc.strip(), '', 'Parameters (--ros-args -p name:=value):']
@@ -144,23 +173,34 @@ def usage(doc: str, specs: Sequence[ParameterSpec]) -> str:
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
-             doc: str = '', specs: Sequence[ParameterSpec] = ()) -> int:
+             doc: str = '', specs: Sequence[ParameterSpec] = (),
+             until: Callable[[Node], Any] | None = None) -> int:
     """Init rclpy, build the node, spin until shutdown; turn errors into one clear line.
 
     ``-h``/``--help`` before any ``--ros-args`` prints the node's usage and returns 0.
+    ``until(node)`` may return a future that ends the spin; its result, if an int, is the exit
+    status (a bool: 3 if true, else 0 — the plant's "fallen").
     """
     argv = list(sys.argv[1:] if args is None else args)
     own = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
     if '-h' in own or '--help' in own:
         print(usage(doc, specs))
         return 0
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:     # e.g. a malformed --ros-args rule: say it, no traceback
+        print(f'biped_control: error: {str(exc).split(", at ")[0]}', file=sys.stderr)
+        return 2
     node = None
     try:
         node = factory()
-        ex = SingleThreadedExecutor()
+        ex = make_executor()
         ex.add_node(node)
-        ex.spin()
+        future = until(node) if until is not None else None
+        spin_until(ex, future)
+        if future is not None and future.done():
+            r = future.result()
+            return (3 if r else 0) if isinstance(r, bool) else int(r or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError) as exc:

@@ -29,6 +29,10 @@ reference loop's classes (biped_control.control_loop):
   anchor loaded, the gyro path otherwise ("at some greater perturbation, when the foot starts
   to separate from the support, the gyroscope version finds its application").
 
+A ``gait_command`` (geometry_msgs/Vector3Stamped: S, T) switches A(t), B and the ideal
+synergy to another of ``synergy_library`` at the step boundary where the function generators
+switch, by the larger share of the blend (function_generator.dominant).
+
 ``enabled = false`` publishes zeros.  Without an IMU reading (gyro path) or a transducer
 reading (transducer path) the node publishes zeros and counts the tick (``imu_missing``,
 ``feedback_missing``).
@@ -46,6 +50,7 @@ the tick's stamp).
 
 from __future__ import annotations
 
+from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
@@ -54,6 +59,7 @@ from ..control_loop import CompensationParams, FunctionGenerators, GyroCompensat
 from ..model import COORDS
 from ..synergy import Synergy
 from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node
+from .function_generator import dominant, make_schedule, switch_to
 from .transducer_feedback import check_joint_states, FEEDBACK_FIELDS, stamp_seconds
 
 _DEFAULT = CompensationParams()
@@ -73,7 +79,9 @@ PARAMS = (
                   lo=1e-4, hi=10.0, read_only=True),
     ParameterSpec('enabled', True, 'publish dM (false: zeros)'),
     ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
-                  lo=0.0, hi=1e9),
+                  lo=0.0, hi=1e9, read_only=True),
+    ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
+                  'gait_command may select', read_only=True),
 )
 
 _LOADED = FEEDBACK_FIELDS.index('all_loaded')
@@ -89,11 +97,14 @@ class CompensatorNode(BipedNode):
         super().__init__('compensator', PARAMS, **kwargs)
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
-        syn = Synergy.load(self.p['synergy_file'])
+        self.synergy = syn = Synergy.load(self.p['synergy_file'])
         self.params = CompensationParams(c0=self.p['c0'], c1=self.p['c1'], c2=self.p['c2'],
                                          tau=self.p['tau'])
-        self.gyro = GyroCompensation(syn, self.params)     # ValueError on a bad eq. 24
-        self.fg = FunctionGenerators(syn, 0.0)
+        # per synergy: (GyroCompensation: eqs. 19-30 along it, its FunctionGenerators)
+        self.blocks = {id(syn): (GyroCompensation(syn, self.params),   # ValueError on a bad
+                                 FunctionGenerators(syn, 0.0))}        # eq. 24
+        self.schedule, self.library = make_schedule(self)
+        self.switch_time = None
         self.imu = None            # (gyro (3,), quaternion w x y z (4,))
         self.feedback = None       # the seven FEEDBACK_FIELDS values
         self.ticks = 0
@@ -106,8 +117,11 @@ class CompensatorNode(BipedNode):
         self.create_subscription(Float64MultiArray, 'transducer_feedback', self.on_feedback,
                                  QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
+        self.create_subscription(Vector3Stamped, 'gait_command', lambda m: switch_to(self, m),
+                                 QOS_CONTROL)
         self.create_timer(1.0, lambda: self.publish_diagnostics(values={
             'ticks': self.ticks, 'path': self.path, 'mode': self.p['mode'],
+            'switch_time': self.switch_time,
             'max_abs_dM': f'{float(np.max(np.abs(self.dM))):.6g}'}))
 
     def on_imu(self, msg: Imu) -> None:
@@ -150,13 +164,17 @@ class CompensatorNode(BipedNode):
 
     def compute(self, t: float, q: np.ndarray, dq: np.ndarray, path: str) -> np.ndarray:
         """Return dM (8,) at clock time ``t`` on ``path`` with the newest sensor data."""
-        tg = max(t - self.p['t0'], 0.0)
-        anchor = self.fg.anchor(tg)
+        syn, tg = dominant(self.schedule, t)
+        if id(syn) not in self.blocks:
+            self.blocks[id(syn)] = (GyroCompensation(syn, self.params),
+                                    FunctionGenerators(syn, 0.0))
+        block, fg = self.blocks[id(syn)]
+        anchor = fg.anchor(tg)
         if path == 'gyro':
             gyro, quat = self.imu
-            return self.gyro.moments(tg, anchor, q, dq, gyro, quat, self.fg, tg)
+            return block.moments(tg, anchor, q, dq, gyro, quat, fg, tg)
         if path == 'transducer':
-            comp = self.gyro.comp[anchor]
+            comp = block.comp[anchor]
             return self.params.gain * comp.moments_from_increments(
                 float(self.feedback[_DDPSI]), float(self.feedback[_DDTHETA]), t=tg, gain=-1.0)
         return np.zeros(len(COORDS))

@@ -17,12 +17,15 @@
 "Electronic function generators deliver a set of signals {phi_j(t)} which represent the
 correspondent joint position ... independently generated but properly timed and synchronized."
 Each instance evaluates its own column of the synergy's Fourier series (Synergy.evaluate) on
-the common clock (sim time when ``use_sim_time`` is true): independent, yet synchronized by the
+the common clock, the plant's sim time on ``/clock``: independent, yet synchronized by the
 shared clock and the common gait start ``t0``.  To keep the per-tick message count of the graph
 low, it publishes the program for a window ahead of the clock (trajectory_msgs/JointTrajectory
-with positions, velocities and accelerations), every ``publish_period``; the servo interpolates.
+with positions, velocities and accelerations) whenever the clock enters a new slot of
+``publish_period`` (:class:`ProgramClock`); the servo interpolates.
 
-Topic: ``program/<joint>`` (trajectory_msgs/JointTrajectory, QOS_PROGRAM).
+Topics: subscribes ``/clock`` (rosgraph_msgs/Clock) and ``gait_command``
+(geometry_msgs/Vector3Stamped: x = S, y = T); publishes ``program/<joint>``
+(trajectory_msgs/JointTrajectory, QOS_PROGRAM).
 Run: ``ros2 run biped_control function_generator --ros-args -p joint:=l_knee
 -p synergy_file:=out/synergy/level/synergy.npz``.
 """
@@ -35,6 +38,7 @@ from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..model import COORDS
@@ -51,8 +55,9 @@ PROGRAM_PARAMS = (
                   'gait_command may select', read_only=True),
     ParameterSpec('window', 0.2, 'length (s) of the program published ahead of the clock',
                   lo=0.005, hi=10.0),
-    ParameterSpec('points', 41, 'points per published window', lo=2, hi=10000),
-    ParameterSpec('publish_period', 0.05, 'clock time (s) between two published windows',
+    ParameterSpec('points', 41, 'points per published window (every 5 ms by default)',
+                  lo=2, hi=10000),
+    ParameterSpec('publish_period', 0.1, 'clock time (s) between two published windows',
                   lo=0.001, hi=10.0),
 )
 PARAMS = PROGRAM_PARAMS + (
@@ -87,7 +92,48 @@ def switch_to(node, msg: Vector3Stamped) -> None:
     t_cmd = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
     node.switch_time = node.schedule.request(t_cmd, match[0])
     node.get_logger().info(f'S = {S:g}, T = {T:g} from t = {node.switch_time:.3f} s')
-    node.publish_window()           # the servos get the new program before the boundary
+    if hasattr(node, 'publish_window'):
+        node.publish_window()       # the servos get the new program before the boundary
+
+
+def dominant(schedule: GaitSchedule, t: float) -> tuple:
+    """Return (synergy, gait time) of the larger share of the program at clock time ``t``.
+
+    For the blocks that hold per-synergy nominal values (the transducer block's nominal
+    forces, the compensator's A(t) and B): during the half-period blend after a switch they
+    use the old synergy's values until the new one's weight passes one half.
+    """
+    syn, tau, _ = max(schedule.parts(t), key=lambda part: part[2])
+    return syn, tau
+
+
+class ProgramClock:
+    """Drive a program publisher from ``/clock``: a new window whenever a grid slot begins.
+
+    The windows are published from the /clock messages themselves, not from a timer on sim
+    time: in lock-step the plant waits for the servos and the servos for the windows, so a
+    window must depend on nothing but the clock message that makes it due (rclpy 7.1's
+    EventsExecutor can miss a sim-time timer, which deadlocked the graph).  The owner has
+    ``p['publish_period']`` and ``publish_window(now_ns)``.
+    """
+
+    def __init__(self, node):
+        """Subscribe ``node`` to /clock."""
+        self.node, self.now_ns, self.slot = node, 0, None
+        self.period_ns = int(round(node.p['publish_period'] * 1e9))
+        node.create_subscription(ClockMsg, '/clock', self.on_clock, QOS_CONTROL)
+
+    def on_clock(self, msg: ClockMsg) -> None:
+        """Publish the window of a new slot (or of an earlier one, after a clock reset)."""
+        self.now_ns = int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+        self.period_ns = int(round(self.node.p['publish_period'] * 1e9))
+        if self.now_ns // self.period_ns != self.slot:
+            self.publish()
+
+    def publish(self) -> None:
+        """Publish the window of the current slot now."""
+        self.slot = self.now_ns // self.period_ns
+        self.node.publish_window(self.now_ns)
 
 
 def _duration(seconds: float) -> Duration:
@@ -116,9 +162,9 @@ class FunctionGenerator(BipedNode):
                                  QOS_CONTROL)
         self.published = 0
         self.switch_time = None
-        self.create_timer(self.p['publish_period'], self.publish_window)
+        self.program_clock = ProgramClock(self)
         self.create_timer(1.0, self._diagnostics)
-        self.publish_window()      # at once: a lock-step plant waits for the first program
+        self.program_clock.publish()   # at once: a lock-step plant waits for the first program
         self.get_logger().info(f"{self.p['joint']}: {self.synergy.meta['gait']} S = "
                                f"{self.synergy.meta['S']:g}, T = {self.synergy.period:g} s "
                                f'-> {self.pub.topic_name}')
@@ -139,15 +185,15 @@ class FunctionGenerator(BipedNode):
                       for k in range(n)]
         return msg
 
-    def publish_window(self) -> None:
+    def publish_window(self, now_ns: int | None = None) -> None:
         """Publish the window that starts on the publish grid at or before the clock time.
 
         Windows start on multiples of ``publish_period`` and their points lie on a fixed grid,
         so a servo interpolates between the same knots whichever window it holds: the graph's
         result does not depend on when a timer fires (lock-step runs repeat exactly).
         """
-        msg = self.window_at(grid_start(self.get_clock().now().nanoseconds,
-                                        self.p['publish_period']))
+        now_ns = self.program_clock.now_ns if now_ns is None else now_ns
+        msg = self.window_at(grid_start(now_ns, self.p['publish_period']))
         self.pub.publish(msg)
         self.published += 1
 
@@ -156,7 +202,8 @@ class FunctionGenerator(BipedNode):
         switch_to(self, msg)
 
     def _diagnostics(self) -> None:
-        self.publish_diagnostics(values={'joint': self.p['joint'], 'windows': self.published})
+        self.publish_diagnostics(values={'joint': self.p['joint'], 'windows': self.published,
+                                         'switch_time': self.switch_time})
 
 
 def main(args=None) -> int:

@@ -24,7 +24,8 @@ servo parameters as the joint servos (biped_control.program.drive_servo_params).
 
 Topic: ``feedforward`` (trajectory_msgs/JointTrajectory, QOS_PROGRAM): joint_names = the 8
 drives (model.COORDS); per point, positions = K_j [rad], velocities = K_j' [rad/s] (by
-differences), effort = F_Lj [N m]; published for a window ahead of the clock.
+differences), effort = F_Lj [N m]; published for a window ahead of the clock, driven by
+``/clock`` as the function generators are (function_generator.ProgramClock).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from ..servo import equivalent_input
 from ..synergy import Synergy
 from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
 from .function_generator import (_duration, grid_start, make_schedule, PROGRAM_PARAMS,
-                                 switch_to)
+                                 ProgramClock, switch_to)
 
 SERVO_PARAMS = (
     ParameterSpec('bandwidth_hz', 5.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
@@ -85,10 +86,11 @@ class LoadFeedforward(BipedNode):
         self.create_subscription(Vector3Stamped, 'gait_command', lambda m: switch_to(self, m),
                                  QOS_CONTROL)
         self.saturated = 0
-        self.create_timer(self.p['publish_period'], self.publish_window)
-        self.publish_window()      # at once: a lock-step plant waits for the first program
+        self.program_clock = ProgramClock(self)
+        self.program_clock.publish()   # at once: a lock-step plant waits for the first program
         self.create_timer(1.0, lambda: self.publish_diagnostics(
-            values={'windows_with_saturation': self.saturated}))
+            values={'windows_with_saturation': self.saturated,
+                    'switch_time': self.switch_time}))
 
     def inputs(self, t_gait: np.ndarray, syn=None) -> tuple:
         """Return (K (n, 8), F_L (n, 8), valid (n, 8)) at gait times t_gait of ``syn``."""
@@ -135,10 +137,10 @@ class LoadFeedforward(BipedNode):
                       for k in range(len(rel))]
         return msg
 
-    def publish_window(self) -> None:
+    def publish_window(self, now_ns: int | None = None) -> None:
         """Publish the window starting on the publish grid (function_generator.grid_start)."""
-        self.pub.publish(self.window_at(grid_start(self.get_clock().now().nanoseconds,
-                                                   self.p['publish_period'])))
+        now_ns = self.program_clock.now_ns if now_ns is None else now_ns
+        self.pub.publish(self.window_at(grid_start(now_ns, self.p['publish_period'])))
 
 
 def main(args=None) -> int:

@@ -29,17 +29,21 @@ Modes
     realtime: a wall-clock timer at ``control_period`` steps the plant with the newest command
     of each drive (zero torque before its first), without waiting.
 
-Per tick it publishes, in this order: ``/clock`` (rosgraph_msgs/Clock), ``foot_forces``
-(std_msgs/Float64MultiArray: the six transducer forces [l_A, l_B, l_C, r_A, r_B, r_C] in N of
-Fig. 9, the touch sensors; on level ground the normal force is the vertical one), ``imu``
-(sensor_msgs/Imu, frame ``imu``: trunk orientation, gyro, accelerometer), ``base_pose``
-(geometry_msgs/PoseStamped, frame ``world``: the pelvis) and last ``joint_states``
+Per tick it publishes, in this order: ``/clock`` (rosgraph_msgs/Clock, every
+``clock_every`` ticks), ``imu`` (sensor_msgs/Imu, frame ``imu``: trunk orientation, gyro,
+accelerometer), ``base_pose`` (geometry_msgs/PoseStamped, frame ``world``: the pelvis),
+``foot_forces`` (std_msgs/Float64MultiArray: the six transducer forces [l_A, l_B, l_C, r_A,
+r_B, r_C] in N of Fig. 9, the touch sensors; on level ground the normal force is the vertical
+one; unstamped, it follows the stamped messages of its tick) — these three only while
+somebody subscribes them — and last ``joint_states``
 (sensor_msgs/JointState: the 8 internal coordinates, their rates, and as effort the torques
 applied during the previous tick), all with QOS_CONTROL.
 
 Subscribes ``joint_commands`` (sensor_msgs/JointState: name = the drives, effort = torques,
 stamp = the tick answered) and ``push`` (geometry_msgs/WrenchStamped: wrench.force [N, world]
-applied at the CoM of the body named in header.frame_id for ``push_duration``).  Bad messages
+applied at the CoM of the body named in header.frame_id for ``push_duration``, from the first
+tick at or after header.stamp: a push stamped ahead is held until its time, so a scenario is
+deterministic whenever it was sent; a zero stamp means now).  Bad messages
 (unknown names, NaN or inf, mismatched lengths, unknown bodies) are rejected and counted.
 When the biped falls (Plant.fallen) it warns once and keeps stepping.
 
@@ -49,7 +53,10 @@ Run: ``ros2 run biped_control plant_simulator --ros-args
 
 from __future__ import annotations
 
+from array import array
+import json
 import math
+from pathlib import Path
 import time
 
 from builtin_interfaces.msg import Time
@@ -58,6 +65,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 import mujoco
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -81,6 +89,9 @@ PARAMS = (
                   lo=0.0, hi=100.0),
     ParameterSpec('exit_when_done', False, 'end the process when the duration is reached '
                   '(exit status 0 upright, 3 fallen; the launcher\'s processes mode)'),
+    ParameterSpec('result_file', '', 'when the duration is reached, write ticks, sim and '
+                  'wall time, fallen and the tick latency to this JSON file',
+                  read_only=True),
     ParameterSpec('publish_clock', True, 'publish the sim time on /clock'),
     ParameterSpec('clock_every', 1, 'publish /clock every this many ticks (each node on sim '
                   'time pays one callback per /clock message)', lo=1, hi=1000),
@@ -125,6 +136,11 @@ class PlantSimulator(BipedNode):
         self.finished = False
         self.fell = False
         self.counters.update(stale_commands=0, pushes=0)
+        self.pushes_due = []       # (stamp ns, body, force): pushes stamped ahead of the clock
+        self.push_log = []         # (sim time applied, body, force) of every push applied
+        self.done = Future()       # completed when the duration is reached
+        self._wall_start = self._wall_end = None   # perf_counter at the first step, at the end
+        self._messages()
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', QOS_CONTROL)
         self.pub_forces = self.create_publisher(Float64MultiArray, 'foot_forces', QOS_CONTROL)
         self.pub_imu = self.create_publisher(Imu, 'imu', QOS_CONTROL)
@@ -155,40 +171,60 @@ class PlantSimulator(BipedNode):
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
     # ------------------------------------------------------------------ output
+    def _messages(self) -> None:
+        """Build the per-tick messages once; publish_tick refills them (no per-tick allocs)."""
+        self._m_clock = ClockMsg()
+        self._m_forces = ff = Float64MultiArray()
+        ff.layout.dim = [MultiArrayDimension(label=','.join(TRANSDUCER_ORDER), size=6,
+                                             stride=6)]
+        self._m_imu = Imu()
+        self._m_imu.header.frame_id = 'imu'
+        self._m_pose = PoseStamped()
+        self._m_pose.header.frame_id = 'world'
+        self._m_state = JointState(name=list(COORDS))
+
     def publish_tick(self) -> None:
-        """Publish the current tick's state: /clock, foot_forces, imu, base_pose, joint_states."""
+        """Publish the current tick's state: /clock, imu, base_pose, foot_forces, joint_states."""
         stamp = self._stamp()
         pl = self.plant
         if self.p['publish_clock'] and self.tick % self.p['clock_every'] == 0:
-            self.pub_clock.publish(ClockMsg(clock=stamp))
-        f = pl.transducer_forces()
-        ff = Float64MultiArray(data=[float(v) for v in f])
-        ff.layout.dim = [MultiArrayDimension(label=','.join(TRANSDUCER_ORDER), size=6,
-                                             stride=6)]
-        self.pub_forces.publish(ff)
-        gyro, acc, quat = pl.imu()
-        imu = Imu()
-        imu.header.stamp, imu.header.frame_id = stamp, 'imu'
-        o = imu.orientation
-        o.w, o.x, o.y, o.z = (float(v) for v in quat)
-        av, la = imu.angular_velocity, imu.linear_acceleration
-        av.x, av.y, av.z = (float(v) for v in gyro)
-        la.x, la.y, la.z = (float(v) for v in acc)
-        self.pub_imu.publish(imu)
-        pos, bq = pl.base_pose()
-        ps = PoseStamped()
-        ps.header.stamp, ps.header.frame_id = stamp, 'world'
-        ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in pos)
-        q = ps.pose.orientation
-        q.w, q.x, q.y, q.z = (float(v) for v in bq)
-        self.pub_pose.publish(ps)
+            self._m_clock.clock = stamp
+            self.pub_clock.publish(self._m_clock)
+        # the sensors nobody listens to (no compensator, no recorder) cost nothing
+        if self.pub_imu.get_subscription_count():
+            self._publish_imu(stamp)
+        if self.pub_pose.get_subscription_count():
+            self._publish_pose(stamp)
+        if self.pub_forces.get_subscription_count():
+            self._m_forces.data = array('d', pl.transducer_forces().tolist())
+            self.pub_forces.publish(self._m_forces)
         qc, dq = pl.joint_state()
-        js = JointState(name=list(COORDS), position=[float(v) for v in qc],
-                        velocity=[float(v) for v in dq],
-                        effort=[float(v) for v in self.applied])
+        js = self._m_state
         js.header.stamp = stamp
+        js.position = array('d', qc.tolist())
+        js.velocity = array('d', dq.tolist())
+        js.effort = array('d', self.applied.tolist())
         self.pub_state.publish(js)
         self._sent = (self.tick * self.period_ns, time.perf_counter(), set())
+
+    def _publish_imu(self, stamp) -> None:
+        gyro, acc, quat = self.plant.imu()
+        imu = self._m_imu
+        imu.header.stamp = stamp
+        o, av, la = imu.orientation, imu.angular_velocity, imu.linear_acceleration
+        o.w, o.x, o.y, o.z = quat.tolist()
+        av.x, av.y, av.z = gyro.tolist()
+        la.x, la.y, la.z = acc.tolist()
+        self.pub_imu.publish(imu)
+
+    def _publish_pose(self, stamp) -> None:
+        pos, bq = self.plant.base_pose()
+        ps = self._m_pose
+        ps.header.stamp = stamp
+        pp, q = ps.pose.position, ps.pose.orientation
+        pp.x, pp.y, pp.z = pos.tolist()
+        q.w, q.x, q.y, q.z = bq.tolist()
+        self.pub_pose.publish(ps)
 
     # ------------------------------------------------------------------ stepping
     def advance(self, torques: np.ndarray) -> bool:
@@ -200,9 +236,17 @@ class PlantSimulator(BipedNode):
             self.finished = True
             self.get_logger().info(f'duration {d:g} s reached at tick {self.tick}: '
                                    'stopped stepping')
-            if self.p['exit_when_done']:
-                raise SystemExit(3 if self.fell else 0)
+            self._wall_end = time.perf_counter()
+            if not self.done.done():
+                self.done.set_result(self.fell)
+            if self.p['result_file']:
+                Path(self.p['result_file']).write_text(json.dumps(self.result(), indent=2))
             return False
+        now_ns = self.tick * self.period_ns
+        while self.pushes_due and self.pushes_due[0][0] <= now_ns:
+            self._apply_push(*self.pushes_due.pop(0)[1:])
+        if self._wall_start is None:
+            self._wall_start = time.perf_counter()
         self.plant.step(torques, self.n_sub)
         self.applied = np.array(torques, dtype=float)
         self.tick += 1
@@ -224,6 +268,23 @@ class PlantSimulator(BipedNode):
             self._kick.cancel()
             return
         self.publish_tick()
+
+    def stepping_wall_s(self) -> float | None:
+        """Return the wall time (s) from the first step to the end (or to now)."""
+        if self._wall_start is None:
+            return None
+        end = self._wall_end if self._wall_end is not None else time.perf_counter()
+        return end - self._wall_start
+
+    def result(self) -> dict:
+        """Return the run's figures: ticks, sim time, stepping wall time, RTF, fallen, latency."""
+        w = self.stepping_wall_s()
+        return {'ticks': self.tick, 'sim_time': self.sim_time, 'wall_s': w,
+                'real_time_factor': self.sim_time / w if w else None, 'fallen': bool(self.fell),
+                'tick_latency_s': self.latency_percentiles(),
+                'pushes': [{'t': t, 'body': b, 'force': f} for t, b, f in self.push_log],
+                'rejected_messages': self.counters['rejected_messages'],
+                'stale_commands': self.counters['stale_commands']}
 
     def latency_percentiles(self) -> dict:
         """Return the tick latency p50 and p99 (s) measured so far (None when no tick)."""
@@ -279,7 +340,7 @@ class PlantSimulator(BipedNode):
                 self.publish_tick()
 
     def on_push(self, msg: WrenchStamped) -> None:
-        """Apply the push's force to the named body for push_duration."""
+        """Apply the push's force to the named body for push_duration, from its stamp on."""
         body = msg.header.frame_id
         bid = mujoco.mj_name2id(self.plant.model, mujoco.mjtObj.mjOBJ_BODY, body)
         if bid <= 0:
@@ -288,8 +349,20 @@ class PlantSimulator(BipedNode):
         force = np.array([f.x, f.y, f.z], dtype=float)
         if not np.all(np.isfinite(force)):
             return self.reject('push: NaN or inf force')
+        ns = _stamp_ns(msg)
+        if ns > self.tick * self.period_ns:
+            self.pushes_due.append((ns, body, force))
+            self.pushes_due.sort(key=lambda x: x[0])
+            return
+        if ns > 0 and ns < self.tick * self.period_ns:
+            self.get_logger().warning(f'push stamped t = {ns * 1e-9:.3f} s arrived at '
+                                      f't = {self.sim_time:.3f} s: applied now')
+        self._apply_push(body, force)
+
+    def _apply_push(self, body: str, force: np.ndarray) -> None:
         self.plant.push(body, force, self.p['push_duration'])
         self.counters['pushes'] += 1
+        self.push_log.append((self.sim_time, body, force.tolist()))
         self.get_logger().info(f'push {force.tolist()} N on {body} for '
                                f"{self.p['push_duration']:g} s at t = {self.sim_time:.3f} s")
 
@@ -303,8 +376,13 @@ class PlantSimulator(BipedNode):
 
 
 def main(args=None) -> int:
-    """Run the plant_simulator node."""
-    return run_node(PlantSimulator, args, __doc__, PARAMS)
+    """Run the plant_simulator node (with exit_when_done: 0 upright at the end, 3 fallen)."""
+    return run_node(PlantSimulator, args, __doc__, PARAMS, until=_done_when_asked)
+
+
+def _done_when_asked(node: PlantSimulator):
+    """Return the future that ends the process: the end of the duration with exit_when_done."""
+    return node.done if node.p['exit_when_done'] else None
 
 
 if __name__ == '__main__':

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -58,6 +59,7 @@ from ..zmp import ZmpDynamics
 from ..transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
                           moments_from_forces, solve_increments, unloaded_transducers)
 from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node
+from .function_generator import dominant, make_schedule, switch_to
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz (ZMP law, anchor, eq. 39 coefficients)',
@@ -65,7 +67,9 @@ PARAMS = (
     ParameterSpec('threshold', LOAD_THRESHOLD, 'N; a transducer above it is loaded',
                   lo=0.0, hi=1e4),
     ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
-                  lo=0.0, hi=1e9),
+                  lo=0.0, hi=1e9, read_only=True),
+    ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
+                  'gait_command may select', read_only=True),
 )
 
 #: Order of the transducer_feedback array (its layout label).
@@ -118,17 +122,11 @@ def feedback_message(values) -> Float64MultiArray:
     return msg
 
 
-class TransducerFeedback(BipedNode):
-    """Turn the anchor foot's pad forces into moment and acceleration increments (35-39)."""
+class NominalRegime:
+    """The transducer block's nominal values along one synergy (eqs. 35-39)."""
 
-    def __init__(self, **kwargs):
-        """Declare the parameters, precompute eq. 39 along the synergy, subscribe, publish."""
-        super().__init__('transducer_feedback', PARAMS, **kwargs)
-        if not self.p['synergy_file']:
-            raise ValueError('parameter synergy_file is required')
-        syn = Synergy.load(self.p['synergy_file'])
-        bm = BipedModel()
-        self.syn = syn
+    def __init__(self, syn: Synergy, bm: BipedModel):
+        """Precompute the ZMP-law point, the nominal forces and eq. 39's coefficients."""
         self.fg = FunctionGenerators(syn, 0.0)
         self.tc = TransducerCompensation(syn, bm, CompensationParams())
         td = bm.params.transducers
@@ -142,6 +140,27 @@ class TransducerFeedback(BipedNode):
             forces_from_moments((1.0 - a) * weight, 0.0, 0.0, *self.geom,
                                 point=self.other_point[i])]
             for i, a in enumerate(np.asarray(syn.alpha, float))])
+
+
+class TransducerFeedback(BipedNode):
+    """Turn the anchor foot's pad forces into moment and acceleration increments (35-39).
+
+    A ``gait_command`` (geometry_msgs/Vector3Stamped: S, T) switches the nominal regime to
+    another synergy of ``synergy_library`` at the step boundary where the function generators
+    switch (biped_control.schedule.GaitSchedule), by the larger share of the blend
+    (function_generator.dominant).
+    """
+
+    def __init__(self, **kwargs):
+        """Declare the parameters, precompute eq. 39 along the synergy, subscribe, publish."""
+        super().__init__('transducer_feedback', PARAMS, **kwargs)
+        if not self.p['synergy_file']:
+            raise ValueError('parameter synergy_file is required')
+        self.synergy = Synergy.load(self.p['synergy_file'])
+        self.bm = BipedModel()
+        self.schedule, self.library = make_schedule(self)
+        self.switch_time = None
+        self.regimes = {id(self.synergy): NominalRegime(self.synergy, self.bm)}
         self.forces = None
         self.ticks = 0
         self.unloaded: tuple = ()
@@ -150,7 +169,16 @@ class TransducerFeedback(BipedNode):
         self.pub = self.create_publisher(Float64MultiArray, 'transducer_feedback', QOS_CONTROL)
         self.create_subscription(Float64MultiArray, 'foot_forces', self.on_forces, QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
+        self.create_subscription(Vector3Stamped, 'gait_command', lambda m: switch_to(self, m),
+                                 QOS_CONTROL)
         self.create_timer(1.0, self._diagnostics)
+
+    def regime(self, t: float) -> tuple:
+        """Return (NominalRegime, gait time) at clock time ``t``."""
+        syn, tg = dominant(self.schedule, t)
+        if id(syn) not in self.regimes:
+            self.regimes[id(syn)] = NominalRegime(syn, self.bm)
+        return self.regimes[id(syn)], tg
 
     def on_forces(self, msg: Float64MultiArray) -> None:
         """Keep the newest six pad forces."""
@@ -163,18 +191,18 @@ class TransducerFeedback(BipedNode):
 
     def compute(self, t: float, forces: np.ndarray) -> tuple[str, list]:
         """Return (anchor, the seven FEEDBACK_FIELDS values) at clock time ``t``."""
-        tg = max(t - self.p['t0'], 0.0)
-        i = self.fg.sample(tg)
-        anchor = self.fg.anchor(tg)
+        r, tg = self.regime(t)
+        i = r.fg.sample(tg)
+        anchor = r.fg.anchor(tg)
         k = SIDES.index(anchor)
         own, other = forces[3 * k:3 * k + 3], forces[3 - 3 * k:6 - 3 * k]
         Mx, My = (np.add(*pair) for pair in zip(
-            moments_from_forces(*own, *self.geom, point=self.point[i]),
-            moments_from_forces(*other, *self.geom, point=self.other_point[i])))
+            moments_from_forces(*own, *r.geom, point=r.point[i]),
+            moments_from_forces(*other, *r.geom, point=r.other_point[i])))
         dMx, dMy = (np.add(*pair) for pair in zip(
-            increments(own, self.nominal[i, 0], *self.geom, point=self.point[i]),
-            increments(other, self.nominal[i, 1], *self.geom, point=self.other_point[i])))
-        ddpsi, ddtheta = solve_increments(dMx, dMy, self.tc.coeffs[i])
+            increments(own, r.nominal[i, 0], *r.geom, point=r.point[i]),
+            increments(other, r.nominal[i, 1], *r.geom, point=r.other_point[i])))
+        ddpsi, ddtheta = solve_increments(dMx, dMy, r.tc.coeffs[i])
         self.unloaded = unloaded_transducers(own, self.p['threshold'])
         return anchor, [Mx, My, dMx, dMy, ddpsi, ddtheta, 0.0 if self.unloaded else 1.0]
 
@@ -196,7 +224,7 @@ class TransducerFeedback(BipedNode):
         self.pub.publish(feedback_message(values))
 
     def _diagnostics(self) -> None:
-        values = {'ticks': self.ticks}
+        values = {'ticks': self.ticks, 'switch_time': self.switch_time}
         if self.last is not None:
             values.update({k: f'{v:.6g}' for k, v in zip(FEEDBACK_FIELDS, self.last)},
                           anchor=self.anchor)
