@@ -68,6 +68,21 @@ def synergy_file(tmp_path_factory):
     return path
 
 
+@pytest.fixture(scope='session')
+def synergy09_file(tmp_path_factory):
+    """Synthesize a coarse level-gait synergy at S = 0.9 (a gait_command's target)."""
+    from biped_control.gait import KinematicProgram, load_gait
+    from biped_control.model import BipedModel
+    from biped_control.synergy import synthesize
+
+    bm = BipedModel()
+    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level'), S=0.9),
+                        samples_per_half=60)
+    path = tmp_path_factory.mktemp('synergy') / 'level_S0.9.npz'
+    syn.save(path)
+    return path
+
+
 @pytest.fixture
 def spin_until():
     """Return spin(executor, condition, timeout=10): spin until the condition holds."""

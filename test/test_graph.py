@@ -43,6 +43,24 @@ def level_file(tmp_path_factory):
     return p
 
 
+@pytest.fixture(scope='module')
+def level09_file(tmp_path_factory):
+    """Synthesize the level synergy at S = 0.9 (the gait_change scenarios' library)."""
+    from biped_control.gait import KinematicProgram, load_gait
+    from biped_control.model import BipedModel
+    from biped_control.synergy import synthesize
+    bm = BipedModel()
+    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level'), S=0.9))
+    p = tmp_path_factory.mktemp('graph') / 'level_S0.9.npz'
+    syn.save(p)
+    return p
+
+
+def _child_env():
+    """Return the environment of a launcher child: a DDS domain of its own."""
+    return dict(os.environ, ROS_DOMAIN_ID=str((int(os.environ['ROS_DOMAIN_ID']) + 50) % 101 + 1))
+
+
 def _cfg(level_file, tmp_path, **kw):
     cfg = load_graph_config(None)
     cfg.update(synergy_file=str(level_file), out=str(tmp_path), **kw)
@@ -92,8 +110,7 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
     cfg['graph']['synergy_file'] = str(level_file)
     path = tmp_path / 'graph.yaml'
     path.write_text(yaml.safe_dump(cfg))
-    # the children get a domain of their own: nothing they publish reaches later tests
-    env = dict(os.environ, ROS_DOMAIN_ID=str((int(os.environ['ROS_DOMAIN_ID']) + 50) % 101 + 1))
+    env = _child_env()        # the children's own domain: nothing reaches later tests
     p = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_graph', '--config',
                           str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=env)
@@ -119,16 +136,10 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
     assert not left, f'processes left running: {left}'
 
 
-def test_S_changed_while_walking(level_file, tmp_path):
+def test_S_changed_while_walking(level_file, level09_file, tmp_path):
     """A gait command at t = 1.0 s: every generator switches at the step boundary 1.5 s."""
-    from biped_control.gait import KinematicProgram, load_gait
     from biped_control.launch_graph import reference_program
-    from biped_control.model import BipedModel
-    from biped_control.synergy import synthesize
-    bm = BipedModel()
-    syn09, _ = synthesize(bm, KinematicProgram(bm, load_gait('level'), S=0.9))
-    lib = tmp_path / 'level_S0.9.npz'
-    syn09.save(lib)
+    lib = level09_file
     cfg = _cfg(level_file, tmp_path, duration=3.0, synergy_library=[str(lib)],
                gait_change={'t': 1.0, 'S': 0.9, 'T': 1.0})
     res, run = _run(cfg, tmp_path / 'bag')
@@ -139,3 +150,28 @@ def test_S_changed_while_walking(level_file, tmp_path):
     late = run['t'] > 2.0                                # after the blend: the S = 0.9 program
     err = np.degrees(run['q'][late] - ref.evaluate(run['t'][late])[0])
     assert np.sqrt(np.mean(err ** 2)) < 2.5
+
+
+def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_file,
+                                                            tmp_path):
+    """One process per node, lock-step: a stamped push and gait command act at their times."""
+    import json
+
+    import yaml
+    g = _cfg(level_file, tmp_path, duration=3.0, mode='processes', bag=True,
+             synergy_library=[str(level09_file)],
+             push={'t': 0.6, 'body': 'trunk', 'force': [30.0, 0.0, 0.0]},
+             gait_change={'t': 0.7, 'S': 0.9, 'T': 1.0})
+    g['synergy_file'] = str(level_file)
+    path = tmp_path / 'graph.yaml'
+    path.write_text(yaml.safe_dump({'graph': g}))
+    r = subprocess.run([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+                        str(path)], capture_output=True, text=True, timeout=300,
+                       env=_child_env())
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    res = json.loads(next(tmp_path.glob('*/summary.json')).read_text())
+    assert res['mode'] == 'processes' and res['ticks'] == 1500 and not res['fallen']
+    assert res['pushes'] == [{'t': 0.6, 'body': 'trunk', 'force': [30.0, 0.0, 0.0]}]
+    assert len(res['switch_times']) == 9 and set(res['switch_times'].values()) == {1.0}
+    assert max(res['rms_joint_error_deg'].values()) < 2.5, res['rms_joint_error_deg']
+    assert res['real_time_factor'] > 0

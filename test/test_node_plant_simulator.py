@@ -168,6 +168,30 @@ def test_bad_input_is_rejected_and_counted(rclpy_context, synergy_file, spin_unt
     probe.destroy_node()
 
 
+def test_a_push_stamped_ahead_waits_for_its_tick(rclpy_context, synergy_file, spin_until):
+    """A push stamped t = 20 ms, sent at t = 0, is applied at the tick of 20 ms, not before."""
+    syn = Synergy.load(synergy_file)
+    loads = np.asarray(syn.loads[0], dtype=float)
+    plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: loads)
+    probe.answer = 0                             # hold the plant at tick 0 while the push goes
+    assert spin_until(ex, lambda: probe.push.get_subscription_count() >= 1
+                      and len(probe.states) >= 1)
+    w = WrenchStamped()
+    w.header.frame_id = 'trunk'
+    w.header.stamp.nanosec = 20_000_000
+    w.wrench.force.x = 40.0
+    probe.push.publish(w)
+    assert spin_until(ex, lambda: len(plant.pushes_due) == 1)
+    assert plant.counters['pushes'] == 0 and plant.tick == 0
+    probe.answer = 8
+    probe.on_state(probe.states[-1])             # answer tick 0: the lock-step resumes
+    assert spin_until(ex, lambda: plant.tick >= 15)
+    assert plant.counters['pushes'] == 1 and not plant.pushes_due
+    assert plant.push_log == [(0.02, 'trunk', [40.0, 0.0, 0.0])]
+    plant.destroy_node()
+    probe.destroy_node()
+
+
 def _run(ctx, synergy_file, spin_until, n):
     syn = Synergy.load(synergy_file)
     loads = np.asarray(syn.loads[0], dtype=float)

@@ -253,3 +253,44 @@ def test_help_and_bad_parameters(module, capsys, tmp_path):
     if module is compensator:
         assert module.main(['--ros-args', '-p', 'mode:=bogus']) == 2
         assert 'mode must be one of' in capsys.readouterr().err
+
+
+def test_feedback_blocks_follow_a_gait_command(rclpy_context, synergy_file, synergy09_file,
+                                               spin_until):
+    """After a gait_command both blocks compute with the new synergy's nominal values."""
+    from geometry_msgs.msg import Vector3Stamped
+    lib = [Parameter('synergy_library', value=str(synergy09_file))]
+    base = [Parameter('synergy_file', value=str(synergy_file))]
+    new = [Parameter('synergy_file', value=str(synergy09_file))]
+    gyro = [Parameter('mode', value='gyro')]
+    tf = TransducerFeedback(context=rclpy_context, parameter_overrides=base + lib)
+    comp = CompensatorNode(context=rclpy_context, parameter_overrides=base + lib + gyro)
+    ref_tf = {k: TransducerFeedback(context=rclpy_context, parameter_overrides=o)
+              for k, o in (('old', base), ('new', new))}
+    ref_comp = {k: CompensatorNode(context=rclpy_context, parameter_overrides=o + gyro)
+                for k, o in (('old', base), ('new', new))}
+    probe = Node('probe', context=rclpy_context)
+    cmd = probe.create_publisher(Vector3Stamped, 'gait_command', QOS_CONTROL)
+    ex = _graph(rclpy_context, tf, comp, probe)
+    assert spin_until(ex, lambda: cmd.get_subscription_count() >= 2)
+    v = _stamped(Vector3Stamped(), 0.3)
+    v.vector.x, v.vector.y = 0.9, 1.0
+    cmd.publish(v)
+    assert spin_until(ex, lambda: tf.switch_time is not None and comp.switch_time is not None)
+    assert tf.switch_time == comp.switch_time == 0.5       # the step boundary after 0.3 s
+    syn = Synergy.load(synergy_file)
+    forces = np.array([250.0, 200.0, 180.0, 30.0, 20.0, 10.0])
+    imu = _imu(0.05, -0.02, 0.3)
+    for node in (comp, *ref_comp.values()):
+        node.on_imu(imu)
+    # before the switch: the old synergy's values; after the blend's midpoint: the new one's
+    for t, which in ((0.31, 'old'), (0.74, 'old'), (0.76, 'new'), (1.6, 'new')):
+        q, dq = syn.evaluate(t), syn.evaluate(t, 1)
+        np.testing.assert_allclose(tf.compute(t, forces)[1],
+                                   ref_tf[which].compute(t, forces)[1], rtol=1e-12)
+        np.testing.assert_allclose(comp.compute(t, q, dq, 'gyro'),
+                                   ref_comp[which].compute(t, q, dq, 'gyro'), rtol=1e-12)
+    assert not np.allclose(ref_tf['old'].compute(1.6, forces)[1],
+                           ref_tf['new'].compute(1.6, forces)[1])
+    for n in (tf, comp, probe, *ref_tf.values(), *ref_comp.values()):
+        n.destroy_node()

@@ -135,3 +135,19 @@ def test_feedforward_shrinks_the_tracking_error():
     e_ff = _track(p, feedforward=True)
     assert e_plain > 0.02              # the modest-gain servo alone is visibly off the program
     assert e_ff < e_plain / 5.0, (e_plain, e_ff)
+
+
+def test_scalar_and_vector_laws_agree():
+    """One drive in plain floats (a joint_servo node's path) = the same drive in a bank."""
+    p1 = ServoParams.from_bandwidth(J_LEG, 5.0, tau_max=60.0)
+    bank = ServoParams(kp=np.array([p1.kp, p1.kp]), kd=np.array([p1.kd, 1.5 * p1.kd]),
+                       tau_a=p1.tau_a, tau_max=np.array([60.0, 60.0]))
+    one, two = PneumaticServo(p1, torque0=5.0), PneumaticServo(bank, torque0=np.array([5.0, 0]))
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        dt, u, q, dq, dM = 0.002, *rng.normal(0.0, 0.5, 3), float(rng.normal(0.0, 20.0))
+        a = one.step(dt, u, q, dq, dM)
+        b = two.step(dt, np.array([u, u]), np.array([q, q]), np.array([dq, dq]),
+                     np.array([dM, dM]))
+        assert isinstance(a, float) and a == pytest.approx(float(b[0]), rel=1e-12, abs=1e-12)
+    assert abs(a) <= 60.0

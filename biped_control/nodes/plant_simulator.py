@@ -164,7 +164,7 @@ class PlantSimulator(BipedNode):
     @property
     def sim_time(self) -> float:
         """Return the sim time [s] of the current tick."""
-        return self.tick * self.period_ns * 1e-9
+        return self.tick * self.period_ns / 1e9
 
     def _stamp(self):
         ns = self.tick * self.period_ns
