@@ -14,12 +14,13 @@
 
 """``launch_graph``: start the node graph of Fig. 18 from one YAML file (config/graph.yaml).
 
-Composed mode: every node in this process under one executor (rclpy's EventsExecutor when
-available: about six times cheaper per callback than SingleThreadedExecutor on this machine,
-docs/architecture.md).  Processes mode: one child process per node (``python -m
-biped_control.nodes.<node> --ros-args -p ...``), all ended cleanly on Ctrl-C or when one dies
-(the launcher says which).  The run folder gets ``summary.json`` (and, with ``bag: true``, a
-rosbag2 MCAP of the topics).  No dependency on ros2 launch.
+Composed mode: every node in this process under one rclpy EventsExecutor (about ten times
+cheaper per callback than SingleThreadedExecutor here, docs/architecture.md).  Processes mode:
+one child process per node (``python -m biped_control.nodes.<node> --ros-args -p ...``), all
+ended cleanly on Ctrl-C or when one dies (the launcher says which).  In both, the launcher's
+own ``scenario`` node sends the scenario's stamped events (a push, a change of S and T) and,
+with ``bag: true``, its ``recorder`` node writes a rosbag2 MCAP of the topics; the run folder
+gets ``summary.json`` and the plots.  No dependency on ros2 launch.
 """
 
 from __future__ import annotations
@@ -130,6 +131,10 @@ def node_plan(cfg: dict) -> list:
                       'control_period': cfg['control_period'],
                       'use_feedforward': cfg['feedforward'],
                       'use_compensation': cfg['compensation'] != 'none'}))
+    # the plant starts once every program publisher hears /clock and every tick reader is in
+    plan[0][3]['start_clock_subscribers'] = 1 + len(LEG_AND_TRUNK)
+    plan[0][3]['start_state_subscribers'] = len(LEG_AND_TRUNK) + bool(cfg.get('bag')) \
+        + 2 * (cfg['compensation'] != 'none')
     if cfg['compensation'] != 'none':
         plan.append(('transducer_feedback', 'TransducerFeedback', 'transducer_feedback',
                      {**common, **library}))
@@ -212,6 +217,19 @@ def make_scenario(cfg: dict, plan: list, log=print, context_kwargs: dict | None 
     return node
 
 
+def _die_with_parent() -> None:
+    """In a child before exec: get SIGTERM when the launcher dies, even by SIGKILL (Linux).
+
+    The children run in a session of their own, so that a terminal's Ctrl-C reaches only the
+    launcher, which then ends them in order; this keeps them from outliving it.
+    """
+    try:
+        import ctypes
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):      # pragma: no cover - not Linux/glibc
+        pass
+
+
 def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                   result_file: Path | None = None) -> dict:
     """Start one process per node; stop all on Ctrl-C or when one dies; return the result.
@@ -221,6 +239,7 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
     ``status`` in the result: 0 upright at the end, 1 fallen or a node died, 130 interrupted.
     """
     import rclpy
+    from rclpy.executors import ExternalShutdownException
 
     from .nodes.common import make_executor
     procs = []
@@ -246,7 +265,8 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                    '-r', f'__node:={name}']
             for k, v in params.items():
                 cmd += ['-p', f'{k}:={_ros_value(v)}']
-            procs.append((name, subprocess.Popen(cmd, env=env)))
+            procs.append((name, subprocess.Popen(cmd, env=env, start_new_session=True,
+                                                 preexec_fn=_die_with_parent)))
         log(f'launch_graph: {len(procs)} processes started')
         t0 = last = time.monotonic()
         limit = cfg['duration'] * 50 + 60 if cfg['duration'] else math.inf
@@ -274,14 +294,15 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
             raise KeyboardInterrupt
         res['status'] = 0
         return res
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):
         log('launch_graph: interrupted; stopping every node')
         res['status'] = 130
         return res
     finally:
         for _, p in procs:
             if p.poll() is None:
-                p.send_signal(signal.SIGINT)
+                p.send_signal(signal.SIGTERM)     # a node ends its spin; one still importing
+                # its modules just ends (SIGINT would print a KeyboardInterrupt traceback)
         deadline = time.monotonic() + 5.0
         for _, p in procs:
             try:
@@ -342,6 +363,7 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
 
     import rclpy
     from rclpy.clock import Clock, ClockType
+    from rclpy.executors import ExternalShutdownException
     from rclpy.parameter import Parameter
 
     from .nodes.common import make_executor, spin_until
@@ -369,9 +391,16 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
                 + (f', {plant.sim_time / w:.2f}x real time' if w else ''))
 
         nodes[-1].create_timer(2.0, progress, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        spin_until(ex, plant.done)
+        try:
+            spin_until(ex, plant.done)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        interrupted = not plant.done.done()
+        if interrupted:
+            log('launch_graph: interrupted; stopping every node')
         wall = time.perf_counter() - t_wall
         return {**plant.result(), 'launch_wall_s': wall, 'mode': 'composed',
+                'status': 130 if interrupted else (1 if plant.fell else 0),
                 'timing': cfg['timing'],
                 'switch_times': {n.get_name(): n.switch_time for n in nodes
                                  if getattr(n, 'switch_time', None) is not None},
@@ -453,7 +482,6 @@ def main(argv=None) -> int:
             res = run_processes(cfg, bag_path=bag, result_file=out / 'plant_result.json')
         else:
             res = run_composed(cfg, bag_path=bag)
-            res['status'] = 1 if res['fallen'] else 0
     except KeyboardInterrupt:
         print('launch_graph: interrupted', file=sys.stderr)
         return 130
@@ -461,7 +489,7 @@ def main(argv=None) -> int:
     if bag is not None and bag.exists() and res['status'] != 130:
         summarize(cfg, res, bag, out)
     (out / 'summary.json').write_text(json.dumps(res, indent=2, default=float))
-    if res.get('sim_time') is not None and res.get('real_time_factor'):
+    if res['status'] != 130 and res.get('real_time_factor'):
         print(f"launch_graph: {res['sim_time']:.2f} s walked in {res['wall_s']:.1f} s "
               f"({res['real_time_factor']:.2f}x real time), fallen = {res['fallen']} -> {out}")
     else:

@@ -67,11 +67,12 @@ class BagWriter:
 
 
 def read_run(path: Path) -> dict:
-    """Return the recorded joint states (one per tick), forces and poses of a bag as arrays."""
+    """Return the recorded joint states (one per tick), forces, poses and dM of a bag as arrays."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
     ts = get_typestore(Stores.ROS2_JAZZY)
-    out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': [], 'tf': [], 'tb': []}
+    out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': [], 'tf': [], 'tb': [],
+           'compensation': []}
     with Reader(Path(path)) as r:
         for conn, stamp, raw in r.messages():
             msg = ts.deserialize_cdr(raw, conn.msgtype)
@@ -83,6 +84,8 @@ def read_run(path: Path) -> dict:
             elif conn.topic == 'foot_forces':
                 out['forces'].append(np.array(msg.data))
                 out['tf'].append(stamp)
+            elif conn.topic == 'compensation':
+                out['compensation'].append(np.array(msg.effort))
             elif conn.topic == 'base_pose':
                 p, o = msg.pose.position, msg.pose.orientation
                 out['base'].append(np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z]))

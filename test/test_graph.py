@@ -175,3 +175,43 @@ def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_
     assert len(res['switch_times']) == 9 and set(res['switch_times'].values()) == {1.0}
     assert max(res['rms_joint_error_deg'].values()) < 2.5, res['rms_joint_error_deg']
     assert res['real_time_factor'] > 0
+
+
+def test_ctrl_c_stops_every_process(level_file, tmp_path):
+    """Processes mode: SIGINT to the launcher ends every node and exits 130, no traceback."""
+    import yaml
+    g = _cfg(level_file, tmp_path, duration=0.0, mode='processes', bag=False)
+    g['synergy_file'] = str(level_file)
+    path = tmp_path / 'graph.yaml'
+    path.write_text(yaml.safe_dump({'graph': g}))
+    p = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+                          str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         env=_child_env())
+    try:
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not subprocess.run(
+                ['pgrep', '-f', '__node:=servo_frontal'], capture_output=True).stdout:
+            time.sleep(0.5)
+        time.sleep(3.0)
+        p.send_signal(signal.SIGINT)
+        text, _ = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, text[-2000:]
+    assert 'interrupted' in text and 'Traceback' not in text, text[-2000:]
+    left = subprocess.run(['pgrep', '-f', f'biped_control.nodes.*{level_file}'],
+                          capture_output=True, text=True).stdout.split()
+    assert not left, f'processes left running: {left}'
+
+
+@pytest.mark.parametrize('mode', ['gyro', 'auto'])
+def test_a_push_with_the_compensator_in_the_loop(level_file, tmp_path, mode):
+    """A 50 N push on the trunk with the compensating-moment block on: upright, dM applied."""
+    cfg = _cfg(level_file, tmp_path, duration=3.0, compensation=mode,
+               push={'t': 1.5, 'body': 'trunk', 'force': [50.0, 0.0, 0.0]})
+    res, run = _run(cfg, tmp_path / 'bag')
+    assert not res['fallen'] and res['pushes'][0]['t'] == 1.5
+    assert res['rejected_messages'] == 0
+    dM = run['compensation']
+    assert len(dM) > 1000 and np.max(np.abs(dM)) > 1.0      # the block did act

@@ -23,9 +23,11 @@ Modes
     lockstep (default): after publishing tick k the plant waits until, for every one of the 8
     drives (model.COORDS), a command stamped t_k has arrived on ``joint_commands``; then it
     steps once and publishes tick k+1.  Commands with another stamp are stale (ignored and
-    counted).  Until the first full set arrives, tick 0 is re-published every 0.5 s of wall
-    time, so that late-joining servos catch it.  The same command sequence gives the same
-    states (MuJoCo's step is deterministic; nothing depends on wall time).
+    counted).  Whenever a tick waits for more than 0.5 s of wall time (before the first full
+    set, or when a node joined late) the tick and /clock are re-published, so that
+    late-joining nodes catch up (counted as ``stalls`` after tick 0).  The same command
+    sequence gives the same states (MuJoCo's step is deterministic; nothing depends on wall
+    time).
     realtime: a wall-clock timer at ``control_period`` steps the plant with the newest command
     of each drive (zero torque before its first), without waiting.
 
@@ -92,6 +94,12 @@ PARAMS = (
     ParameterSpec('result_file', '', 'when the duration is reached, write ticks, sim and '
                   'wall time, fallen and the tick latency to this JSON file',
                   read_only=True),
+    ParameterSpec('start_clock_subscribers', 0, 'publish the first tick only once /clock has '
+                  'this many subscribers (the program publishers)', lo=0, hi=1000,
+                  read_only=True),
+    ParameterSpec('start_state_subscribers', 0, 'publish the first tick only once '
+                  'joint_states has this many subscribers (the servos, ...)', lo=0, hi=1000,
+                  read_only=True),
     ParameterSpec('publish_clock', True, 'publish the sim time on /clock'),
     ParameterSpec('clock_every', 1, 'publish /clock every this many ticks (each node on sim '
                   'time pays one callback per /clock message)', lo=1, hi=1000),
@@ -135,7 +143,9 @@ class PlantSimulator(BipedNode):
         self.started = False                        # a full command set has arrived
         self.finished = False
         self.fell = False
-        self.counters.update(stale_commands=0, pushes=0)
+        self.counters.update(stale_commands=0, pushes=0, stalls=0)
+        self._kick_tick = -1
+        self._first_done = False
         self.pushes_due = []       # (stamp ns, body, force): pushes stamped ahead of the clock
         self.push_log = []         # (sim time applied, body, force) of every push applied
         self.done = Future()       # completed when the duration is reached
@@ -183,11 +193,11 @@ class PlantSimulator(BipedNode):
         self._m_pose.header.frame_id = 'world'
         self._m_state = JointState(name=list(COORDS))
 
-    def publish_tick(self) -> None:
+    def publish_tick(self, force_clock: bool = False) -> None:
         """Publish the current tick's state: /clock, imu, base_pose, foot_forces, joint_states."""
         stamp = self._stamp()
         pl = self.plant
-        if self.p['publish_clock'] and self.tick % self.p['clock_every'] == 0:
+        if self.p['publish_clock'] and (force_clock or self.tick % self.p['clock_every'] == 0):
             self._m_clock.clock = stamp
             self.pub_clock.publish(self._m_clock)
         # the sensors nobody listens to (no compensator, no recorder) cost nothing
@@ -258,16 +268,37 @@ class PlantSimulator(BipedNode):
         return True
 
     def _on_first(self) -> None:
+        """Publish tick 0 once the expected subscribers of /clock and joint_states matched."""
+        need = ((self.pub_clock, self.p['start_clock_subscribers']),
+                (self.pub_state, self.p['start_state_subscribers']))
+        if any(pub.get_subscription_count() < n for pub, n in need):
+            return                          # a node still joining would miss the first ticks
         self._first.cancel()
+        self._first_done = True
         self.publish_tick()
         if self.p['mode'] == 'realtime':
             self._rt.reset()
 
     def _on_kick(self) -> None:
-        if self.started or self.tick > 0:
+        """Re-publish the current tick (and /clock) when lock-step has not advanced for a while.
+
+        Before the first full command set this lets late-joining servos catch tick 0; later
+        it lets a node that joined the DDS graph late (a program publisher that missed the
+        /clock messages making its next window due) catch up, instead of a deadlock.  Servos
+        answer a repeated tick without stepping, so the run is the same.
+        """
+        if self.finished:
             self._kick.cancel()
             return
-        self.publish_tick()
+        if self.tick == self._kick_tick and self._first_done:
+            if self.tick > 0:
+                self.counters['stalls'] += 1
+                missing = sorted(set(COORDS) - set(self.pending))
+                self.get_logger().warning(
+                    f'tick {self.tick} (t = {self.sim_time:.3f} s): no command from {missing} '
+                    f'for {KICK_PERIOD:g} s; re-publishing the tick', throttle_duration_sec=5.0)
+            self.publish_tick(force_clock=True)
+        self._kick_tick = self.tick
 
     def stepping_wall_s(self) -> float | None:
         """Return the wall time (s) from the first step to the end (or to now)."""
