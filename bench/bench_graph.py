@@ -12,81 +12,122 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Benchmark: real-time factor of the lock-step graph, composed, against the one-process floor.
+"""Benchmark: real-time factor of the lock-step graph, composed and per process, and the floor.
 
-For each control rate the same scenario (level gait, `--seconds` of sim time, no recording)
-runs (a) as the composed node graph under launch_graph's executor and (b) as the same loop in
-one Python process without ROS (biped_control.control_loop.run): the floor.  Usage:
+For each control rate the same scenario (the default graph file: level gait, no recording,
+no compensator; `--seconds` of sim time) runs, all in one run of this script,
 
-    python bench/bench_graph.py [--rates 200 500 1000] [--seconds 2] [--out docs/bench]
+* composed: every node in this process under one EventsExecutor (launch_graph.run_composed);
+* processes: one process per node, the launcher's own process holding only the scenario node
+  (launch_graph.run_processes; the plant reports its stepping wall time in a result file);
+* floor: the same loop in one Python process without ROS (biped_control.control_loop.run),
+
+`--repeat` times each (the real-time factor counts the plant's stepping wall time, from its
+first step to the end; process start-up is not in it).  Then the tick latency in real-time
+mode, composed.  Usage:
+
+    python bench/bench_graph.py [--rates 200 250 500 1000] [--seconds 4] [--repeat 3]
 """
 
 import argparse
 import json
+import os
 from pathlib import Path
 import sys
+import tempfile
 import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+# a DDS domain of its own and localhost discovery, before rclpy is imported
+os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
 from biped_control import control_loop  # noqa: E402
-from biped_control.launch_graph import load_graph_config, run_composed  # noqa: E402
+from biped_control.launch_graph import (load_graph_config, run_composed,  # noqa: E402
+                                        run_processes)
 from biped_control.synergy import Synergy  # noqa: E402
+
+
+def _cfg(synergy: str, hz: float, seconds: float, **kw) -> dict:
+    cfg = load_graph_config(None)
+    cfg.update(synergy_file=synergy, control_period=1.0 / hz, duration=seconds, bag=False,
+               push=None, gait_change=None, **kw)
+    return cfg
+
+
+def composed(synergy: str, hz: float, seconds: float) -> dict:
+    """Return the composed graph's result for one run."""
+    return run_composed(_cfg(synergy, hz, seconds), log=lambda *a: None)
+
+
+def processes(synergy: str, hz: float, seconds: float) -> dict:
+    """Return the one-process-per-node graph's result for one run."""
+    with tempfile.TemporaryDirectory() as d:
+        res = run_processes(_cfg(synergy, hz, seconds, mode='processes'), log=lambda *a: None,
+                            result_file=Path(d) / 'plant.json')
+    if res.get('status') != 0 and res.get('real_time_factor') is None:
+        raise RuntimeError(f'processes run failed: {res}')
+    return res
+
+
+def floor(syn: Synergy, hz: float, seconds: float) -> dict:
+    """Return the in-process loop's result (no ROS) for one run."""
+    t0 = time.perf_counter()
+    out = control_loop.run(syn, seconds, control_dt=1.0 / hz)
+    return {'real_time_factor': seconds / (time.perf_counter() - t0),
+            'fallen': bool(out['fallen'])}
+
+
+def _cell(runs: list) -> str:
+    rtf = sorted(r['real_time_factor'] for r in runs)
+    fell = ' (fell)' if any(r['fallen'] for r in runs) else ''
+    mid = rtf[len(rtf) // 2]
+    return f'{mid:.2f}x [{rtf[0]:.2f}-{rtf[-1]:.2f}]{fell}'
 
 
 def main(argv=None):
     """Run the benchmark; write JSON and a Markdown table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--synergy', default='out/synergy/level/synergy.npz')
-    ap.add_argument('--rates', type=float, nargs='+', default=[200.0, 500.0, 1000.0])
-    ap.add_argument('--seconds', type=float, default=2.0)
-    ap.add_argument('--clock-every', type=int, nargs='+', default=[1, 10])
+    ap.add_argument('--rates', type=float, nargs='+', default=[200.0, 250.0, 500.0, 1000.0])
+    ap.add_argument('--seconds', type=float, default=4.0)
+    ap.add_argument('--repeat', type=int, default=3)
     ap.add_argument('--out', type=Path, default=Path('docs/bench'))
     a = ap.parse_args(argv)
     syn = Synergy.load(a.synergy)
     rows = []
     for hz in a.rates:
-        dt = 1.0 / hz
-        row = {'rate_hz': hz}
-        for ce in a.clock_every:
-            cfg = load_graph_config(None)
-            cfg.update(synergy_file=a.synergy, control_period=dt, duration=a.seconds,
-                       bag=False, clock_every=ce)
-            res = run_composed(cfg, log=lambda *x: None)
-            row[f'composed_rtf_clock{ce}'] = res['real_time_factor']
-            row[f'composed_fallen_clock{ce}'] = res['fallen']
-            row['executor'] = res['executor']
-        t0 = time.perf_counter()
-        floor = control_loop.run(syn, a.seconds, control_dt=dt)
-        wall = time.perf_counter() - t0
-        row.update(floor_rtf=a.seconds / wall, floor_fallen=bool(floor['fallen']))
+        row = {'rate_hz': hz, 'composed': [], 'processes': [], 'floor': []}
+        for _ in range(a.repeat):
+            row['composed'].append(composed(a.synergy, hz, a.seconds))
+            row['processes'].append(processes(a.synergy, hz, a.seconds))
+            row['floor'].append(floor(syn, hz, a.seconds))
         rows.append(row)
-        print(row, flush=True)
-    # tick latency in real-time mode (state published -> the 8th servo command received)
+        print(hz, {k: _cell(row[k]) for k in ('composed', 'processes', 'floor')}, flush=True)
     lat = {}
     for hz in a.rates:
-        cfg = load_graph_config(None)
-        cfg.update(synergy_file=a.synergy, control_period=1.0 / hz, duration=a.seconds,
-                   bag=False, timing='realtime', clock_every=10)
-        res = run_composed(cfg, log=lambda *x: None)
+        res = run_composed(_cfg(a.synergy, hz, a.seconds, timing='realtime'),
+                           log=lambda *x: None)
         lat[hz] = {**res['tick_latency_s'], 'fallen': res['fallen'],
                    'rtf': res['real_time_factor']}
         print(hz, lat[hz], flush=True)
+    keep = ('real_time_factor', 'fallen', 'ticks', 'wall_s', 'tick_latency_s')
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / 'graph_rtf.json').write_text(json.dumps({
-        'date': time.strftime('%Y-%m-%d %H:%M:%S'), 'seconds': a.seconds, 'rows': rows,
-        'realtime_latency': {str(k): v for k, v in lat.items()}},
-        indent=2))
-    head = ' | '.join(f'composed, /clock every {ce} tick(s)' for ce in a.clock_every)
-    lines = [f'| control rate | {head} | one process, no ROS (floor) |',
-             '|---' * (2 + len(a.clock_every)) + '|']
+        'date': time.strftime('%Y-%m-%d %H:%M:%S'), 'seconds': a.seconds, 'repeat': a.repeat,
+        'clock_period': load_graph_config(None)['clock_period'],
+        'rows': [{'rate_hz': r['rate_hz'],
+                  **{k: [{f: x.get(f) for f in keep} for x in r[k]]
+                     for k in ('composed', 'processes', 'floor')}} for r in rows],
+        'realtime_latency': {str(k): v for k, v in lat.items()}}, indent=2))
+    lines = ['| control rate | composed (one process, EventsExecutor) | one process per node '
+             '| one process, no ROS (floor) |', '|---|---|---|---|']
     for r in rows:
-        cells = ' | '.join(f"{r[f'composed_rtf_clock{ce}']:.2f}x"
-                           f"{' (fell)' if r[f'composed_fallen_clock{ce}'] else ''}"
-                           for ce in a.clock_every)
-        lines.append(f"| {r['rate_hz']:.0f} Hz | {cells} | {r['floor_rtf']:.2f}x"
-                     f"{' (fell)' if r['floor_fallen'] else ''} |")
-    lines += ['', '| real time at | tick latency p50 | p99 | ticks measured | fell |',
+        lines.append(f"| {r['rate_hz']:.0f} Hz | {_cell(r['composed'])} | "
+                     f"{_cell(r['processes'])} | {_cell(r['floor'])} |")
+    lines += ['', f'median [min-max] of {a.repeat} runs of {a.seconds:g} s each', '',
+              '| real time at | tick latency p50 | p99 | ticks measured | fell |',
               '|---|---|---|---|---|']
     for hz, v in lat.items():
         p50 = f"{v['p50'] * 1e3:.2f} ms" if v['p50'] is not None else '-'

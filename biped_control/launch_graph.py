@@ -435,7 +435,8 @@ def reference_program(cfg: dict):
 def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
     """Add the tracking error and the ZMP figures of the recorded run to ``res``; plot them."""
     from .model import BipedModel
-    from .recording import measured_zmp, read_run, run_plots, tracking, zmp_plot
+    from .recording import (measured_zmp, read_run, run_plots, tracking, zmp_plot,
+                            zmp_tracking)
     ref = reference_program(cfg)
     run = read_run(bag)
     if len(run['t']):
@@ -446,6 +447,9 @@ def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
         z = measured_zmp(run, bm)
         res['ticks_with_a_foot_on_an_edge'] = float(np.mean(
             [not (lo[:3].all() or lo[3:].all()) for lo in z['loaded']]))
+        zt = zmp_tracking(run, Synergy.load(cfg['synergy_file']), bm)
+        res['zmp_error_single_support_m'] = {k: zt[k] for k in ('median', 'p95')}
+        res['ticks_without_ground_force'] = zt['ticks_without_support']
     return res
 
 

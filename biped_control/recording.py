@@ -128,6 +128,33 @@ def measured_zmp(run: dict, bm) -> dict:
     return {'zmp': zmp, 'pads': pads, 'loaded': run['forces'][:n] > 10.0}
 
 
+def zmp_tracking(run: dict, syn, bm) -> dict:
+    """Return the measured ZMP against the programmed one, relative to the anchor foot.
+
+    Per tick: the programmed ZMP of the synergy at the tick's phase relative to the anchor's
+    sole point N (``syn.zmp - syn.anchor_pos``), and the measured ZMP (CoP of the six pad
+    forces, :func:`measured_zmp`) relative to the same foot's N, taken from its pad A at
+    (-d1, 0) in the (flat) foot frame.  ``syn`` is the base synergy (one period).  Returns
+    ``error`` (m, NaN without ground force), ``single`` (single-support mask) and the summary
+    ``median`` / ``p95`` over the single-support ticks.
+    """
+    z = measured_zmp(run, bm)
+    d1 = float(bm.params.transducers.d1)
+    n, T, ns = len(z['zmp']), syn.period, len(syn.t)
+    err, single = np.full(n, np.nan), np.zeros(n, dtype=bool)
+    for k in range(n):
+        i = min(int((run['t'][k] % T) / T * ns), ns - 1)
+        side = int(syn.anchor[i])
+        meas = z['zmp'][k] - (z['pads'][k][3 * side] + np.array([d1, 0.0]))
+        err[k] = np.linalg.norm(meas - (syn.zmp[i] - syn.anchor_pos[i])[:2])
+        single[k] = syn.alpha[i] > 0.999
+    e = err[single & np.isfinite(err)]
+    return {'error': err, 'single': single,
+            'median': float(np.median(e)) if len(e) else None,
+            'p95': float(np.percentile(e, 95)) if len(e) else None,
+            'ticks_without_support': int(np.sum(~np.isfinite(err)))}
+
+
 def zmp_plot(run: dict, syn, bm, folder: Path) -> None:
     """Plot the measured ZMP path against the prescribed law and the pad triangles."""
     import matplotlib

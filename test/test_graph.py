@@ -81,6 +81,11 @@ def test_ten_seconds_upright_and_on_the_program(level_file, tmp_path):
     base = run['base']
     assert base[-1, 0] - base[0, 0] > 5.0          # it walked forward (about 1 m/s)
     assert np.min(base[:, 2]) > 0.7                 # the pelvis never dropped
+    # the measured ZMP (pad forces) follows the programmed law under the anchor foot
+    from biped_control.model import BipedModel
+    from biped_control.recording import zmp_tracking
+    z = zmp_tracking(run, Synergy.load(level_file), BipedModel())
+    assert z['median'] < 0.05 and z['p95'] < 0.2, z
 
 
 def test_two_runs_give_identical_trajectories(level_file, tmp_path):
