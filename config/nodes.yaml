@@ -13,7 +13,7 @@ plant_simulator:
     control_period: 0.002
     duration: 0.0           # 0: forever
     push_duration: 0.1
-    clock_every: 1
+    clock_every: 10          # /clock every 10 ticks (20 ms): the program publishers need no more
 load_feedforward:
   ros__parameters:
     window: 0.2
