@@ -130,7 +130,8 @@ def node_plan(cfg: dict) -> list:
                      {**common, **servo, 'joint': j,
                       'control_period': cfg['control_period'],
                       'use_feedforward': cfg['feedforward'],
-                      'use_compensation': cfg['compensation'] != 'none'}))
+                      'use_compensation': cfg['compensation'] != 'none',
+                      'sync_compensation': cfg['timing'] == 'lockstep'}))
     # the plant starts once every program publisher hears /clock and every tick reader is in
     plan[0][3]['start_clock_subscribers'] = 1 + len(LEG_AND_TRUNK)
     plan[0][3]['start_state_subscribers'] = len(LEG_AND_TRUNK) + bool(cfg.get('bag')) \
@@ -139,7 +140,8 @@ def node_plan(cfg: dict) -> list:
         plan.append(('transducer_feedback', 'TransducerFeedback', 'transducer_feedback',
                      {**common, **library}))
         plan.append(('compensator', 'CompensatorNode', 'compensator',
-                     {**common, **library, 'mode': cfg['compensation']}))
+                     {**common, **library, 'mode': cfg['compensation'],
+                      'sync': cfg['timing'] == 'lockstep'}))
     return plan
 
 

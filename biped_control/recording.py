@@ -35,7 +35,7 @@ RECORDED = {
     'imu': 'sensor_msgs/msg/Imu',
     'base_pose': 'geometry_msgs/msg/PoseStamped',
     'compensation': 'sensor_msgs/msg/JointState',
-    'transducer_feedback': 'std_msgs/msg/Float64MultiArray',
+    'transducer_feedback': 'sensor_msgs/msg/JointState',
 }
 
 #: The recorded types whose first field is a std_msgs/Header (the recorder's bag time).
@@ -72,7 +72,7 @@ def read_run(path: Path) -> dict:
     from rosbags.typesys import get_typestore, Stores
     ts = get_typestore(Stores.ROS2_JAZZY)
     out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': [], 'tf': [], 'tb': [],
-           'compensation': []}
+           'compensation': [], 'tc': []}
     with Reader(Path(path)) as r:
         for conn, stamp, raw in r.messages():
             msg = ts.deserialize_cdr(raw, conn.msgtype)
@@ -86,6 +86,7 @@ def read_run(path: Path) -> dict:
                 out['tf'].append(stamp)
             elif conn.topic == 'compensation':
                 out['compensation'].append(np.array(msg.effort))
+                out['tc'].append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
             elif conn.topic == 'base_pose':
                 p, o = msg.pose.position, msg.pose.orientation
                 out['base'].append(np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z]))
@@ -98,6 +99,10 @@ def read_run(path: Path) -> dict:
         keep = np.sort(len(res['t']) - 1 - first_rev)
         for k in ('t', 'q', 'dq', 'tau'):
             res[k] = res[k][keep]
+    if len(res['tc']):                   # likewise dM: the last of each tick
+        _, first_rev = np.unique(res['tc'][::-1], return_index=True)
+        keep = np.sort(len(res['tc']) - 1 - first_rev)
+        res['tc'], res['compensation'] = res['tc'][keep], res['compensation'][keep]
     for k, tk in (('forces', 'tf'), ('base', 'tb')):      # one per tick, as the joint states
         if len(res[tk]):
             _, first_rev = np.unique(res[tk][::-1], return_index=True)

@@ -159,12 +159,16 @@ def test_S_changed_while_walking(level_file, level09_file, tmp_path):
 
 def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_file,
                                                             tmp_path):
-    """One process per node, lock-step: a stamped push and gait command act at their times."""
+    """One process per node, lock-step: stamped events act at their times, as when composed.
+
+    With the compensator in the loop (auto) the run is the composed run, bit for bit: every
+    block computes a tick from that tick's stamped inputs, whatever the arrival order.
+    """
     import json
 
     import yaml
     g = _cfg(level_file, tmp_path, duration=3.0, mode='processes', bag=True,
-             synergy_library=[str(level09_file)],
+             synergy_library=[str(level09_file)], compensation='auto',
              push={'t': 0.6, 'body': 'trunk', 'force': [30.0, 0.0, 0.0]},
              gait_change={'t': 0.7, 'S': 0.9, 'T': 1.0})
     g['synergy_file'] = str(level_file)
@@ -177,9 +181,15 @@ def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_
     res = json.loads(next(tmp_path.glob('*/summary.json')).read_text())
     assert res['mode'] == 'processes' and res['ticks'] == 1500 and not res['fallen']
     assert res['pushes'] == [{'t': 0.6, 'body': 'trunk', 'force': [30.0, 0.0, 0.0]}]
-    assert len(res['switch_times']) == 9 and set(res['switch_times'].values()) == {1.0}
+    # 8 generators, the feedforward, the transducer block and the compensator
+    assert len(res['switch_times']) == 11 and set(res['switch_times'].values()) == {1.0}
     assert max(res['rms_joint_error_deg'].values()) < 2.5, res['rms_joint_error_deg']
     assert res['real_time_factor'] > 0
+    procs = read_run(next(tmp_path.glob('*/bag')))
+    _, comp = _run({**g, 'mode': 'composed'}, tmp_path / 'composed')
+    assert len(procs['t']) == len(comp['t']) == 1501
+    np.testing.assert_array_equal(procs['q'], comp['q'])
+    np.testing.assert_array_equal(procs['compensation'], comp['compensation'])
 
 
 def test_ctrl_c_stops_every_process(level_file, tmp_path):

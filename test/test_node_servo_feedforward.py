@@ -120,3 +120,38 @@ def test_servo_torque_matches_the_core_and_bad_input_is_counted(rclpy_context, s
     assert spin_until(ex, lambda: len(cmds) == 2)
     for n in (fg, ff, sv, probe):
         n.destroy_node()
+
+
+def test_synced_servo_waits_for_the_dM_of_its_tick(rclpy_context, synergy_file, spin_until):
+    """sync_compensation: a tick is answered once the dM stamped with it arrived, with it."""
+    over = [Parameter('synergy_file', value=str(synergy_file)),
+            Parameter('joint', value='l_knee')]
+    fg = FunctionGenerator(context=rclpy_context, parameter_overrides=over)
+    ff = LoadFeedforward(context=rclpy_context, parameter_overrides=over[:1])
+    sv, ref = (JointServo(context=rclpy_context, parameter_overrides=over + [
+        Parameter('sync_compensation', value=sync)]) for sync in (True, False))
+    probe = Node('probe', context=rclpy_context)
+    states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
+    comp = probe.create_publisher(JointState, 'compensation', QOS_CONTROL)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    for n in (fg, ff, sv, probe):
+        ex.add_node(n)
+    assert spin_until(ex, lambda: sv.program is not None and sv.feedforward is not None
+                      and comp.get_subscription_count() >= 1)
+    js = JointState(name=list(COORDS), position=[0.5] * 8, velocity=[0.1] * 8)
+    js.header.stamp.nanosec = 10_000_000
+    dm = JointState(name=list(COORDS), effort=[7.0] * 8)
+    dm.header.stamp.nanosec = 8_000_000                      # the previous tick's dM
+    comp.publish(dm)
+    states.publish(js)
+    assert spin_until(ex, lambda: sv.dM == 7.0)
+    ex.spin_once(timeout_sec=0.2)
+    assert sv.ticks == 0                                     # waits for the dM of 10 ms
+    dm.header.stamp.nanosec, dm.effort = 10_000_000, [-3.0] * 8
+    comp.publish(dm)
+    assert spin_until(ex, lambda: sv.ticks == 1)
+    ref.program, ref.feedforward, ref.dM = sv.program, sv.feedforward, -3.0
+    ref.on_state(js)                                        # the same tick with that dM
+    assert sv.servo.torque == ref.servo.torque
+    for n in (fg, ff, sv, ref, probe):
+        n.destroy_node()

@@ -30,7 +30,7 @@ from biped_control.model import BipedModel, COORDS
 from biped_control.nodes import compensator, transducer_feedback
 from biped_control.nodes.common import QOS_CONTROL
 from biped_control.nodes.compensator import CompensatorNode
-from biped_control.nodes.transducer_feedback import FEEDBACK_LABEL, TransducerFeedback
+from biped_control.nodes.transducer_feedback import FEEDBACK_FIELDS, TransducerFeedback
 from biped_control.synergy import Synergy
 from biped_control.transducer import (acceleration_sensitivities, forces_from_moments,
                                       moments_from_forces, solve_increments)
@@ -71,6 +71,15 @@ def _imu(pitch, roll, wy):
     return m
 
 
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _fb(values, names=FEEDBACK_FIELDS):
+    """Return a transducer_feedback message (FEEDBACK_FIELDS by name, values in effort)."""
+    return JointState(name=list(names), effort=[float(v) for v in values])
+
+
 def _graph(ctx, *nodes):
     ex = SingleThreadedExecutor(context=ctx)
     for n in nodes:
@@ -93,7 +102,7 @@ def test_transducer_feedback_matches_the_core(rclpy_context, synergy_file, spin_
     forces = probe.create_publisher(Float64MultiArray, 'foot_forces', QOS_CONTROL)
     states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
     got, diags = [], []
-    probe.create_subscription(Float64MultiArray, 'transducer_feedback', got.append, QOS_CONTROL)
+    probe.create_subscription(JointState, 'transducer_feedback', got.append, QOS_CONTROL)
     probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, QOS_CONTROL)
     ex = _graph(rclpy_context, tf, probe)
     assert spin_until(ex, lambda: forces.get_subscription_count() and
@@ -108,13 +117,14 @@ def test_transducer_feedback_matches_the_core(rclpy_context, synergy_file, spin_
         states.publish(_states(syn, t))
         assert spin_until(ex, lambda: len(got) == k + 1)
         m = got[-1]
-        assert m.layout.dim[0].label == FEEDBACK_LABEL and len(m.data) == 7
+        assert list(m.name) == list(FEEDBACK_FIELDS) and len(m.effort) == 7
+        assert _ns(m.header.stamp) == int(round(t * 1e9))          # the tick's stamp
         Mx, My = moments_from_forces(*fl, td.d1, td.d2, td.s, point=p)
         ddpsi, ddtheta = solve_increments(Mx, My, coeffs)
         expect = [Mx, My, Mx, My, ddpsi, ddtheta, 0.0 if k == 2 else 1.0]
-        np.testing.assert_allclose(m.data, expect, rtol=1e-7, atol=1e-7)
-    np.testing.assert_allclose(got[0].data[:6], 0.0, atol=1e-7)     # nominal: no increments
-    assert abs(got[1].data[4]) > 1e-3
+        np.testing.assert_allclose(m.effort, expect, rtol=1e-7, atol=1e-7)
+    np.testing.assert_allclose(got[0].effort[:6], 0.0, atol=1e-7)     # nominal: no increments
+    assert abs(got[1].effort[4]) > 1e-3
     tf._diagnostics()
     assert spin_until(ex, lambda: any(s.message == 'B unloaded' for d in diags
                                       for s in d.status))
@@ -142,7 +152,7 @@ def test_compensator_paths_match_the_reference(rclpy_context, synergy_file, spin
         Parameter('synergy_file', value=str(synergy_file)), Parameter('mode', value='auto')])
     probe = Node('probe', context=rclpy_context)
     imu = probe.create_publisher(Imu, 'imu', QOS_CONTROL)
-    fb = probe.create_publisher(Float64MultiArray, 'transducer_feedback', QOS_CONTROL)
+    fb = probe.create_publisher(JointState, 'transducer_feedback', QOS_CONTROL)
     states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
     got = []
     probe.create_subscription(JointState, 'compensation', got.append, QOS_CONTROL)
@@ -163,7 +173,7 @@ def test_compensator_paths_match_the_reference(rclpy_context, synergy_file, spin
     # transducer path (all loaded)
     imu_msg = _imu(0.02, -0.01, 0.05)
     imu.publish(imu_msg)
-    fb.publish(Float64MultiArray(data=[1.0, 2.0, 1.0, 2.0, 0.3, -0.2, 1.0]))
+    fb.publish(_fb([1.0, 2.0, 1.0, 2.0, 0.3, -0.2, 1.0]))
     assert spin_until(ex, lambda: cn.feedback is not None and cn.imu is not None)
     js = _states(syn, t, dq_offset=0.02)
     t = js.header.stamp.sec + js.header.stamp.nanosec * 1e-9     # the stamp's time exactly
@@ -172,7 +182,7 @@ def test_compensator_paths_match_the_reference(rclpy_context, synergy_file, spin
     np.testing.assert_allclose(dM, expect, rtol=1e-9, atol=1e-9)
     assert cn.path == 'transducer' and np.abs(dM).max() > 1e-3
     # a pad unloads: the gyro path
-    fb.publish(Float64MultiArray(data=[1.0, 2.0, 1.0, 2.0, 0.3, -0.2, 0.0]))
+    fb.publish(_fb([1.0, 2.0, 1.0, 2.0, 0.3, -0.2, 0.0]))
     assert spin_until(ex, lambda: cn.feedback[6] == 0.0)
     dM = tick(2, js)
     o, w = imu_msg.orientation, imu_msg.angular_velocity
@@ -191,12 +201,13 @@ def test_compensator_paths_match_the_reference(rclpy_context, synergy_file, spin
     # bad messages: rejected, counted, last good data kept
     bad_imu = _imu(0.0, 0.0, float('nan'))
     imu.publish(bad_imu)
-    fb.publish(Float64MultiArray(data=[0.0] * 6))
-    fb.publish(Float64MultiArray(data=[0.0] * 6 + [0.5]))
+    fb.publish(_fb([0.0] * 6))
+    fb.publish(_fb([0.0] * 6 + [0.5]))
+    fb.publish(_fb([0.0] * 7, names=[f'x{k}' for k in range(7)]))     # unknown fields
     short = _states(syn, t)
     short.velocity = short.velocity[:3]
     states.publish(short)
-    assert spin_until(ex, lambda: cn.counters['rejected_messages'] == 4)
+    assert spin_until(ex, lambda: cn.counters['rejected_messages'] == 5)
     assert cn.feedback[6] == 0.0 and np.isfinite(cn.imu[0]).all()
     assert len(got) == 4
     assert not cn.set_parameters([Parameter('mode', value='bogus')])[0].successful
@@ -293,4 +304,46 @@ def test_feedback_blocks_follow_a_gait_command(rclpy_context, synergy_file, syne
     assert not np.allclose(ref_tf['old'].compute(1.6, forces)[1],
                            ref_tf['new'].compute(1.6, forces)[1])
     for n in (tf, comp, probe, *ref_tf.values(), *ref_comp.values()):
+        n.destroy_node()
+
+
+def test_synced_compensator_takes_the_inputs_of_its_tick(rclpy_context, synergy_file,
+                                                         spin_until):
+    """sync: dM of tick t is computed from t's state, imu and feedback, in any arrival order."""
+    syn = Synergy.load(synergy_file)
+    _, t = _single_support_sample(syn)
+    over = [Parameter('synergy_file', value=str(synergy_file)), Parameter('mode', value='auto')]
+    cn = CompensatorNode(context=rclpy_context, parameter_overrides=over + [
+        Parameter('sync', value=True)])
+    ref = CompensatorNode(context=rclpy_context, parameter_overrides=over)
+    probe = Node('probe', context=rclpy_context)
+    imu = probe.create_publisher(Imu, 'imu', QOS_CONTROL)
+    fb = probe.create_publisher(JointState, 'transducer_feedback', QOS_CONTROL)
+    states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
+    got = []
+    probe.create_subscription(JointState, 'compensation', got.append, QOS_CONTROL)
+    ex = _graph(rclpy_context, cn, probe)
+    assert spin_until(ex, lambda: imu.get_subscription_count() and fb.get_subscription_count()
+                      and states.get_subscription_count()
+                      and probe.count_publishers('compensation'))
+    later = _stamped(_imu(0.3, 0.1, 2.0), t + 0.002)          # the next tick's imu: not used
+    now_imu = _stamped(_imu(0.05, -0.02, 0.3), t)
+    feedback = _stamped(_fb([1.0, 2.0, 1.0, 2.0, 0.3, -0.2, 0.0]), t)   # a pad unloaded: gyro
+    states.publish(_states(syn, t))
+    fb.publish(feedback)
+    imu.publish(later)
+    ex.spin_once(timeout_sec=0.2)
+    assert spin_until(ex, lambda: cn.counters['rejected_messages'] == 0) and not got
+    imu.publish(now_imu)                                     # the tick is complete now
+    assert spin_until(ex, lambda: len(got) == 1)
+    assert _ns(got[0].header.stamp) == int(round(t * 1e9))
+    ref.on_imu(now_imu)
+    ref.on_feedback(feedback)
+    q, dq = syn.evaluate(t), syn.evaluate(t, 1)
+    st = got[0].header.stamp
+    np.testing.assert_allclose(got[0].effort, ref.compute(st.sec + st.nanosec * 1e-9, q, dq,
+                                                          ref.choose_path()),
+                               rtol=1e-12, atol=1e-12)
+    assert cn.path == 'gyro' and np.max(np.abs(got[0].effort)) > 0.0
+    for n in (cn, ref, probe):
         n.destroy_node()

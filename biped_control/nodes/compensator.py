@@ -37,13 +37,16 @@ switch, by the larger share of the blend (function_generator.dominant).
 reading (transducer path) the node publishes zeros and counts the tick (``imu_missing``,
 ``feedback_missing``).
 
-Timing: ``transducer_feedback`` carries no stamp and is itself computed on ``joint_states``,
-so the compensator uses the newest feedback it has, normally the previous tick's: a one-tick
-lag on the transducer path unless the graph waits for the feedback before the tick.  The
-servos likewise use the newest dM they have.
+Timing: with ``sync`` (launch_graph sets it in lock-step) the node computes tick k only
+once it holds that tick's ``joint_states``, ``imu`` (gyro, auto) and ``transducer_feedback``
+(transducer, auto), all stamped with t_k, in whatever order they arrive; the servos, with
+their ``sync_compensation``, wait in turn for the dM stamped t_k.  So dM acts in the tick it
+was measured in, and a lock-step run repeats exactly in either launch mode.  Without
+``sync`` (real time, or a node run alone) it computes on each ``joint_states`` with the
+newest inputs it has.
 
 Topics: subscribes ``joint_states`` (sensor_msgs/JointState), ``imu`` (sensor_msgs/Imu),
-``transducer_feedback`` (std_msgs/Float64MultiArray, see transducer_feedback); publishes
+``transducer_feedback`` (sensor_msgs/JointState, see transducer_feedback); publishes
 ``compensation`` (sensor_msgs/JointState: name = COORDS, effort = dM [N m], header.stamp =
 the tick's stamp).
 """
@@ -53,14 +56,13 @@ from __future__ import annotations
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray
 
 from ..control_loop import CompensationParams, FunctionGenerators, GyroCompensation
 from ..model import COORDS
 from ..synergy import Synergy
 from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node
 from .function_generator import dominant, make_schedule, switch_to
-from .transducer_feedback import check_joint_states, FEEDBACK_FIELDS, stamp_seconds
+from .transducer_feedback import check_joint_states, FEEDBACK_FIELDS
 
 _DEFAULT = CompensationParams()
 MODES = ('gyro', 'transducer', 'auto')
@@ -78,6 +80,9 @@ PARAMS = (
     ParameterSpec('tau', _DEFAULT.tau, 'interval (s) of eq. 21 after which J vanishes',
                   lo=1e-4, hi=10.0, read_only=True),
     ParameterSpec('enabled', True, 'publish dM (false: zeros)'),
+    ParameterSpec('sync', False, 'compute a tick only with that tick\'s imu and transducer '
+                  'feedback (lock-step: same-tick dM whatever the arrival order); false: with '
+                  'the newest of each', read_only=True),
     ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
                   lo=0.0, hi=1e9, read_only=True),
     ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
@@ -107,6 +112,7 @@ class CompensatorNode(BipedNode):
         self.switch_time = None
         self.imu = None            # (gyro (3,), quaternion w x y z (4,))
         self.feedback = None       # the seven FEEDBACK_FIELDS values
+        self.by_tick = {'state': {}, 'imu': {}, 'feedback': {}}   # sync: stamp ns -> input
         self.ticks = 0
         self.path = 'none'
         self.dM = np.zeros(len(COORDS))
@@ -114,7 +120,7 @@ class CompensatorNode(BipedNode):
                              transducer_ticks=0, zero_ticks=0)
         self.pub = self.create_publisher(JointState, 'compensation', QOS_CONTROL)
         self.create_subscription(Imu, 'imu', self.on_imu, QOS_CONTROL)
-        self.create_subscription(Float64MultiArray, 'transducer_feedback', self.on_feedback,
+        self.create_subscription(JointState, 'transducer_feedback', self.on_feedback,
                                  QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
         self.create_subscription(Vector3Stamped, 'gait_command', lambda m: switch_to(self, m),
@@ -135,16 +141,49 @@ class CompensatorNode(BipedNode):
         if abs(n - 1.0) > 1e-3:
             return self.reject(f'imu: orientation is not a unit quaternion (|q| = {n:.3g})')
         self.imu = (gyro, quat / n)
+        self._arrived('imu', msg, self.imu)
 
-    def on_feedback(self, msg: Float64MultiArray) -> None:
-        """Keep the newest transducer feedback."""
-        v = np.asarray(msg.data, float)
+    def on_feedback(self, msg: JointState) -> None:
+        """Keep the newest transducer feedback (FEEDBACK_FIELDS by name, in effort)."""
+        if list(msg.name) != list(FEEDBACK_FIELDS):
+            return self.reject(f'transducer_feedback: names must be {list(FEEDBACK_FIELDS)}')
+        v = np.asarray(msg.effort, float)
         if v.shape != (len(FEEDBACK_FIELDS),):
             return self.reject(f'transducer_feedback: {v.size} values, expected '
                                f'{len(FEEDBACK_FIELDS)}')
         if not np.all(np.isfinite(v)) or v[_LOADED] not in (0.0, 1.0):
             return self.reject('transducer_feedback: NaN, inf or all_loaded not 0/1')
         self.feedback = v
+        self._arrived('feedback', msg, v)
+
+    def _arrived(self, kind: str, msg, value) -> None:
+        """Sync mode: file ``value`` under its tick and compute that tick if it is complete."""
+        if not self.p['sync']:
+            return
+        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.by_tick[kind][ns] = value
+        self._try(ns)
+
+    def _needs(self) -> tuple:
+        if not self.p['enabled']:
+            return ()
+        return {'gyro': ('imu',), 'transducer': ('feedback',),
+                'auto': ('imu', 'feedback')}[self.p['mode']]
+
+    def _try(self, ns: int) -> None:
+        """Compute and publish tick ``ns`` once its state and the inputs of the mode are in."""
+        ticks = self.by_tick
+        if ns not in ticks['state'] or any(ns not in ticks[k] for k in self._needs()):
+            return
+        if 'imu' in self._needs():
+            self.imu = ticks['imu'][ns]
+        if 'feedback' in self._needs():
+            self.feedback = ticks['feedback'][ns]
+        q, dq, stamp = ticks['state'][ns]
+        for table in ticks.values():                 # older ticks are done (or abandoned)
+            for k in [k for k in table if k <= ns]:
+                del table[k]
+        self._publish(q, dq, stamp)
 
     def choose_path(self) -> str:
         """Return the path of this tick: 'gyro', 'transducer' or 'none' (zero dM)."""
@@ -185,8 +224,15 @@ class CompensatorNode(BipedNode):
         if isinstance(checked, str):
             return self.reject(checked)
         q, dq = checked
+        if self.p['sync']:
+            self._arrived('state', msg, (q, dq, msg.header.stamp))
+            return
+        self._publish(q, dq, msg.header.stamp)
+
+    def _publish(self, q: np.ndarray, dq: np.ndarray, stamp) -> None:
+        """Compute dM for the tick at ``stamp`` with the current inputs; publish it."""
         path = self.choose_path()
-        dM = self.compute(stamp_seconds(msg), q, dq, path)
+        dM = self.compute(stamp.sec + stamp.nanosec * 1e-9, q, dq, path)
         if not np.all(np.isfinite(dM)):
             self.reject('computed dM is not finite; published zeros')
             dM, path = np.zeros(len(COORDS)), 'none'
@@ -195,7 +241,7 @@ class CompensatorNode(BipedNode):
         self.ticks += 1
         self.dM = dM
         out = JointState(name=list(COORDS), effort=[float(v) for v in dM])
-        out.header.stamp = msg.header.stamp
+        out.header.stamp = stamp
         self.pub.publish(out)
 
 

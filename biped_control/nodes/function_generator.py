@@ -136,9 +136,20 @@ class ProgramClock:
         self.node.publish_window(self.now_ns)
 
 
-def _duration(seconds: float) -> Duration:
-    s = int(np.floor(seconds))
-    return Duration(sec=s, nanosec=int(round((seconds - s) * 1e9)))
+def knots_ns(now: float, window: float, n: int, extra: int = 0) -> np.ndarray:
+    """Return the window's knot times in integer ns: ``now`` + k h, k = -extra .. n-1+extra.
+
+    In integers, so that one absolute knot is the same float time (ns / 1e9) in every window
+    that holds it: a servo then interpolates bit-identically whichever window it has, and a
+    lock-step run repeats exactly in either launch mode.
+    """
+    start = int(round(now * 1e9))
+    h = int(round(window * 1e9 / (n - 1)))
+    return start + np.arange(-extra, n + extra, dtype=np.int64) * h
+
+
+def _ns_duration(ns: int) -> Duration:
+    return Duration(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
 class FunctionGenerator(BipedNode):
@@ -172,16 +183,16 @@ class FunctionGenerator(BipedNode):
     def window_at(self, now: float) -> JointTrajectory:
         """Return the program over [now, now + window] as a JointTrajectory."""
         n = self.p['points']
-        rel = np.linspace(0.0, self.p['window'], n)
+        ns = knots_ns(now, self.p['window'], n)
         # the schedule holds the first pose before t0 and blends a new (S, T) in at a step
-        q, dq, ddq = self.schedule.evaluate(now + rel, self.index)
+        q, dq, ddq = self.schedule.evaluate(ns / 1e9, self.index)
         msg = JointTrajectory()
-        msg.header.stamp = Time(nanoseconds=int(round(now * 1e9))).to_msg()
+        msg.header.stamp = Time(nanoseconds=int(ns[0])).to_msg()
         msg.header.frame_id = ''
         msg.joint_names = [self.p['joint']]
         msg.points = [JointTrajectoryPoint(positions=[float(q[k])], velocities=[float(dq[k])],
                                            accelerations=[float(ddq[k])],
-                                           time_from_start=_duration(float(rel[k])))
+                                           time_from_start=_ns_duration(int(ns[k] - ns[0])))
                       for k in range(n)]
         return msg
 

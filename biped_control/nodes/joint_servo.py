@@ -55,16 +55,17 @@ PARAMS = (
                   lo=1e-4, hi=0.1),
     ParameterSpec('use_feedforward', True, 'superimpose K_j(t) on phi_j(t)'),
     ParameterSpec('use_compensation', True, 'add the compensating moment dM_j'),
+    ParameterSpec('sync_compensation', False, 'with use_compensation: answer a tick only once '
+                  'the dM stamped with it has arrived (lock-step); false: use the newest dM',
+                  read_only=True),
 ) + SERVO_PARAMS
 
 
-def _stamp(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
 def _window(msg: JointTrajectory, column: int) -> ProgramWindow:
-    t0 = _stamp(msg)
-    times = [t0 + p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points]
+    # knot times in integer ns, then seconds: one knot is the same float in every window
+    t0 = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    times = [(t0 + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec) / 1e9
+             for p in msg.points]
     q = [p.positions[column] for p in msg.points]
     dq = [p.velocities[column] for p in msg.points]
     return ProgramWindow(times, q, dq)
@@ -91,6 +92,8 @@ class JointServo(BipedNode):
         self.program = None
         self.feedforward = None
         self.dM = 0.0
+        self.dM_at = {}            # sync_compensation: stamp ns -> dM of that tick
+        self.waiting = {}          # sync_compensation: the tick waiting for its dM
         self.t_prev = None
         self.last = None
         self.ticks = 0
@@ -141,7 +144,7 @@ class JointServo(BipedNode):
                                         len(names)) or self.feedforward
 
     def on_compensation(self, msg: JointState) -> None:
-        """Keep the newest compensating moment of this drive."""
+        """Keep the newest compensating moment of this drive (and, synced, by its tick)."""
         names = list(msg.name)
         if len(msg.effort) != len(names) or self.joint not in names:
             return self.reject('compensation: names and efforts do not match this drive')
@@ -149,6 +152,16 @@ class JointServo(BipedNode):
         if not math.isfinite(v):
             return self.reject('compensation: NaN or inf')
         self.dM = v
+        if self._synced():
+            st = msg.header.stamp
+            ns = st.sec * 1_000_000_000 + st.nanosec
+            self.dM_at[ns] = v
+            waiting = self.waiting.pop(ns, None)
+            if waiting is not None:
+                self.on_state(waiting)
+
+    def _synced(self) -> bool:
+        return self.p['sync_compensation'] and self.p['use_compensation']
 
     def on_state(self, msg: JointState) -> None:
         """One control tick: compute and publish the torque for the measured state.
@@ -174,13 +187,22 @@ class JointServo(BipedNode):
         if self.program is None or not self.program.covers(t):
             self.counters['program_missing'] += 1
             return
+        dM = self.dM if self.p['use_compensation'] else 0.0
+        if self._synced():
+            ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+            if ns not in self.dM_at:
+                self.waiting = {ns: msg}            # answered when its dM arrives
+                return
+            dM = self.dM_at[ns]
+            for k in [k for k in self.dM_at if k < ns]:
+                del self.dM_at[k]
         u = self.program.value(t)
         if self.p['use_feedforward']:
             if self.feedforward is None or not self.feedforward.covers(t):
                 self.counters['feedforward_missing'] += 1   # no answer: a lock-step plant
                 return                                      # repeats the tick
             u += self.feedforward.value(t)
-        tau = self.servo.step(dt, u, phi, dphi, self.dM if self.p['use_compensation'] else 0.0)
+        tau = self.servo.step(dt, u, phi, dphi, dM)
         self.t_prev = t
         self.ticks += 1
         out = self._out

@@ -40,8 +40,8 @@ from ..program import drive_servo_params, LoadProgram
 from ..servo import equivalent_input
 from ..synergy import Synergy
 from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
-from .function_generator import (_duration, grid_start, make_schedule, PROGRAM_PARAMS,
-                                 ProgramClock, switch_to)
+from .function_generator import (_ns_duration, grid_start, knots_ns, make_schedule,
+                                 PROGRAM_PARAMS, ProgramClock, switch_to)
 
 SERVO_PARAMS = (
     ParameterSpec('bandwidth_hz', 5.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
@@ -121,20 +121,20 @@ class LoadFeedforward(BipedNode):
     def window_at(self, now: float) -> JointTrajectory:
         """Return the window of equivalent inputs starting at clock time ``now``."""
         n = self.p['points']
-        h = self.p['window'] / (n - 1)
-        rel_x = np.arange(-1, n + 1) * h          # one extra point each side: central
-        K, F, valid = self.scheduled_inputs(now + rel_x)   # differences at every point
+        ns = knots_ns(now, self.p['window'], n, extra=1)   # one extra point each side: central
+        h = (ns[1] - ns[0]) / 1e9
+        K, F, valid = self.scheduled_inputs(ns / 1e9)      # differences at every point
         if not np.all(valid[1:-1]):
             self.saturated += 1
         dK = ((K[2:] - K[:-2]) / (2 * h))
-        K, F, rel = K[1:-1], F[1:-1], rel_x[1:-1]
+        K, F, ns = K[1:-1], F[1:-1], ns[1:-1]
         msg = JointTrajectory()
-        msg.header.stamp = Time(nanoseconds=int(round(now * 1e9))).to_msg()
+        msg.header.stamp = Time(nanoseconds=int(ns[0])).to_msg()
         msg.joint_names = list(COORDS)
         msg.points = [JointTrajectoryPoint(positions=K[k].tolist(), velocities=dK[k].tolist(),
                                            effort=F[k].tolist(),
-                                           time_from_start=_duration(float(rel[k])))
-                      for k in range(len(rel))]
+                                           time_from_start=_ns_duration(int(ns[k] - ns[0])))
+                      for k in range(len(ns))]
         return msg
 
     def publish_window(self, now_ns: int | None = None) -> None:

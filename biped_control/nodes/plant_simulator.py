@@ -23,7 +23,7 @@ Modes
     lockstep (default): after publishing tick k the plant waits until, for every one of the 8
     drives (model.COORDS), a command stamped t_k has arrived on ``joint_commands``; then it
     steps once and publishes tick k+1.  Commands with another stamp are stale (ignored and
-    counted).  Whenever a tick waits for more than 0.5 s of wall time (before the first full
+    counted).  Whenever a tick waits for more than 0.2 s of wall time (before the first full
     set, or when a node joined late) the tick and /clock are re-published, so that
     late-joining nodes catch up (counted as ``stalls`` after tick 0).  The same command
     sequence gives the same states (MuJoCo's step is deterministic; nothing depends on wall
@@ -106,7 +106,7 @@ PARAMS = (
 )
 
 #: Wall time (s) between re-publications of tick 0 while lockstep waits for its first commands.
-KICK_PERIOD = 0.5
+KICK_PERIOD = 0.2
 
 
 def _stamp_ns(msg) -> int:

@@ -39,9 +39,11 @@ From the newest ``foot_forces`` of that foot's three pads (F_Az, F_Bz, F_Cz):
   then; an unloaded pad is reported in the diagnostics, e.g. "B unloaded").
 
 Topics: subscribes ``foot_forces`` (std_msgs/Float64MultiArray, [l_A, l_B, l_C, r_A, r_B,
-r_C] N) and ``joint_states`` (sensor_msgs/JointState, the tick); publishes
-``transducer_feedback`` (std_msgs/Float64MultiArray: [M_x, M_y, dM_x, dM_y, dpsi'', dtheta'',
-all_loaded (1.0/0.0)], N m and rad/s^2, its layout label names that order).
+r_C] N; the newest, which the plant publishes just before the tick's ``joint_states``) and
+``joint_states`` (sensor_msgs/JointState, the tick); publishes ``transducer_feedback``
+(sensor_msgs/JointState used as a stamped, named vector: name = FEEDBACK_FIELDS [M_x, M_y,
+dM_x, dM_y, ddpsi, ddtheta, all_loaded], effort = their values in N m, rad/s^2 and 1.0/0.0,
+header.stamp = the tick's, so that the compensator can take the feedback of its own tick).
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 
 from ..control_loop import CompensationParams, FunctionGenerators, TransducerCompensation
 from ..model import BipedModel, COORDS, SIDES
@@ -114,11 +116,11 @@ def other_sole_offsets(syn: Synergy, bm: BipedModel) -> np.ndarray:
     return out
 
 
-def feedback_message(values) -> Float64MultiArray:
-    """Return the transducer_feedback message for the seven values of FEEDBACK_FIELDS."""
-    msg = Float64MultiArray(data=[float(v) for v in values])
-    msg.layout.dim = [MultiArrayDimension(label=FEEDBACK_LABEL, size=len(FEEDBACK_FIELDS),
-                                          stride=len(FEEDBACK_FIELDS))]
+def feedback_message(values, stamp=None) -> JointState:
+    """Return the transducer_feedback message: FEEDBACK_FIELDS and their values, stamped."""
+    msg = JointState(name=list(FEEDBACK_FIELDS), effort=[float(v) for v in values])
+    if stamp is not None:
+        msg.header.stamp = stamp
     return msg
 
 
@@ -166,7 +168,7 @@ class TransducerFeedback(BipedNode):
         self.unloaded: tuple = ()
         self.last = None
         self.counters.update(forces_missing=0, singular=0)
-        self.pub = self.create_publisher(Float64MultiArray, 'transducer_feedback', QOS_CONTROL)
+        self.pub = self.create_publisher(JointState, 'transducer_feedback', QOS_CONTROL)
         self.create_subscription(Float64MultiArray, 'foot_forces', self.on_forces, QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
         self.create_subscription(Vector3Stamped, 'gait_command', lambda m: switch_to(self, m),
@@ -221,7 +223,7 @@ class TransducerFeedback(BipedNode):
             return
         self.ticks += 1
         self.last = values
-        self.pub.publish(feedback_message(values))
+        self.pub.publish(feedback_message(values, msg.header.stamp))
 
     def _diagnostics(self) -> None:
         values = {'ticks': self.ticks, 'switch_time': self.switch_time}
