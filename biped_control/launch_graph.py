@@ -138,7 +138,7 @@ def node_plan(cfg: dict) -> list:
         + 2 * (cfg['compensation'] != 'none')
     if cfg['compensation'] != 'none':
         plan.append(('transducer_feedback', 'TransducerFeedback', 'transducer_feedback',
-                     {**common, **library}))
+                     {**common, **library, 'sync': cfg['timing'] == 'lockstep'}))
         plan.append(('compensator', 'CompensatorNode', 'compensator',
                      {**common, **library, 'mode': cfg['compensation'],
                       'sync': cfg['timing'] == 'lockstep'}))
@@ -334,10 +334,10 @@ def _cdr_stamp_ns(data: bytes) -> int:
 def make_recorder(context_kwargs: dict, bag_path: Path):
     """Return a node that writes every RECORDED topic, raw, to an MCAP bag.
 
-    The bag time of a message is its header stamp (the plant's tick); a message without a
-    header (foot_forces, transducer_feedback) gets the newest stamp seen, i.e. its tick's, since
-    the plant publishes its stamped messages of a tick first.  So the recorder needs no
-    /clock and the bag holds every tick exactly, whatever the /clock rate.
+    The bag time of a message is its header stamp (the plant's tick; every recorded topic is
+    stamped, recording.STAMPED; a type without a header would get the newest stamp seen).
+    So the recorder needs no /clock and the bag holds every tick exactly, whatever the /clock
+    rate.
     """
     from rclpy.node import Node
     import importlib

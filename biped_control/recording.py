@@ -31,7 +31,7 @@ import numpy as np
 #: would cost the recorder 8 callbacks per tick.
 RECORDED = {
     'joint_states': 'sensor_msgs/msg/JointState',
-    'foot_forces': 'std_msgs/msg/Float64MultiArray',
+    'foot_forces': 'sensor_msgs/msg/JointState',
     'imu': 'sensor_msgs/msg/Imu',
     'base_pose': 'geometry_msgs/msg/PoseStamped',
     'compensation': 'sensor_msgs/msg/JointState',
@@ -67,22 +67,32 @@ class BagWriter:
 
 
 def read_run(path: Path) -> dict:
-    """Return the recorded joint states (one per tick), forces, poses and dM of a bag as arrays."""
+    """Return the recorded joint states (one per tick), forces, poses and dM of a bag as arrays.
+
+    rosbags reads the MCAP file; the messages are deserialized by rclpy, the serializer that
+    wrote them (rosbags 0.11's CDR reader rejected foot_forces, a JointState with six
+    three-letter names, empty position and velocity and six efforts, as a size mismatch).
+    """
+    import importlib
+
+    from rclpy.serialization import deserialize_message
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import get_typestore, Stores
-    ts = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
     out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': [], 'tf': [], 'tb': [],
            'compensation': [], 'tc': []}
     with Reader(Path(path)) as r:
         for conn, stamp, raw in r.messages():
-            msg = ts.deserialize_cdr(raw, conn.msgtype)
+            if conn.msgtype not in types:
+                pkg, _, name = conn.msgtype.split('/')
+                types[conn.msgtype] = getattr(importlib.import_module(f'{pkg}.msg'), name)
+            msg = deserialize_message(bytes(raw), types[conn.msgtype])
             if conn.topic == 'joint_states':
                 out['t'].append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
                 out['q'].append(np.array(msg.position))
                 out['dq'].append(np.array(msg.velocity))
                 out['tau'].append(np.array(msg.effort))
             elif conn.topic == 'foot_forces':
-                out['forces'].append(np.array(msg.data))
+                out['forces'].append(np.array(msg.effort))
                 out['tf'].append(stamp)
             elif conn.topic == 'compensation':
                 out['compensation'].append(np.array(msg.effort))

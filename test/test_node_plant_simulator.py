@@ -27,7 +27,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from biped_control.model import COORDS
 from biped_control.nodes.common import QOS_CONTROL
@@ -56,7 +55,7 @@ class FakeServos(Node):
         self.push = self.create_publisher(WrenchStamped, 'push', QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
         self.create_subscription(Clock, '/clock', self.clocks.append, QOS_CONTROL)
-        self.create_subscription(Float64MultiArray, 'foot_forces', self.forces.append,
+        self.create_subscription(JointState, 'foot_forces', self.forces.append,
                                  QOS_CONTROL)
 
     def command(self, drive, torque, stamp):
@@ -105,22 +104,27 @@ def test_lockstep_advances_tick_by_tick(rclpy_context, synergy_file, spin_until)
     clocks = {_ns(c.clock) for c in probe.clocks}
     assert clocks <= set(stamps) | {last + PERIOD_NS} and len(clocks) >= 0.9 * len(stamps)
     f0 = probe.forces[0]
-    assert f0.layout.dim[0].label == 'l_A,l_B,l_C,r_A,r_B,r_C'
-    assert f0.layout.dim[0].size == 6 and len(f0.data) == 6
+    assert list(f0.name) == ['l_A', 'l_B', 'l_C', 'r_A', 'r_B', 'r_C'] and len(f0.effort) == 6
+    assert _ns(f0.header.stamp) == 0                        # stamped with its tick
     # at phase 0 the synergy's body accelerates upwards: the feet carry not the weight m g
     # (687 N) but the vertical ground reaction of its inverse dynamics (847 N for 'level')
     fz = float(plant.reset_info['ground_force'][2])
     assert fz > 0.5 * plant.bm.total_mass * 9.81
-    assert sum(f0.data) == pytest.approx(fz, rel=0.2)
+    assert sum(f0.effort) == pytest.approx(fz, rel=0.2)
     # only 7 of the 8 servos answer: the plant waits
     probe.answer = 7
     seen = len(probe.states)
     assert spin_until(ex, lambda: len(probe.states) > seen)
     tick = plant.tick
-    end = time.monotonic() + 0.3
+    end = time.monotonic() + 0.5
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.02)
-    assert plant.tick == tick and len(probe.states) == seen + 1
+    assert plant.tick == tick
+    # after 0.2 s without the eighth command the plant re-publishes the same tick (a late
+    # joiner's chance), never the next one
+    again = probe.states[seen:]
+    assert len(again) >= 2 and {_ns(m.header.stamp) for m in again} == {tick * PERIOD_NS}
+    assert plant.counters['stalls'] >= 1
     # the eighth arrives: the plant steps
     probe.answer = 8
     last = probe.states[-1].header.stamp

@@ -23,7 +23,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray
 
 from biped_control.control_loop import FunctionGenerators, GyroCompensation
 from biped_control.model import BipedModel, COORDS
@@ -80,6 +79,14 @@ def _fb(values, names=FEEDBACK_FIELDS):
     return JointState(name=list(names), effort=[float(v) for v in values])
 
 
+PADS = ['l_A', 'l_B', 'l_C', 'r_A', 'r_B', 'r_C']
+
+
+def _forces(values, names=PADS):
+    """Return a foot_forces message (the six pads by name, forces in effort)."""
+    return JointState(name=list(names), effort=[float(v) for v in values])
+
+
 def _graph(ctx, *nodes):
     ex = SingleThreadedExecutor(context=ctx)
     for n in nodes:
@@ -99,7 +106,7 @@ def test_transducer_feedback_matches_the_core(rclpy_context, synergy_file, spin_
     tf = TransducerFeedback(context=rclpy_context, parameter_overrides=[
         Parameter('synergy_file', value=str(synergy_file))])
     probe = Node('probe', context=rclpy_context)
-    forces = probe.create_publisher(Float64MultiArray, 'foot_forces', QOS_CONTROL)
+    forces = probe.create_publisher(JointState, 'foot_forces', QOS_CONTROL)
     states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
     got, diags = [], []
     probe.create_subscription(JointState, 'transducer_feedback', got.append, QOS_CONTROL)
@@ -113,7 +120,7 @@ def test_transducer_feedback_matches_the_core(rclpy_context, synergy_file, spin_
     perturbed = nominal + np.array([30.0, -20.0, 12.0])
     unloaded = np.array([nominal[0] + nominal[1] - 2.0, 2.0, nominal[2]])    # B unloaded
     for k, fl in enumerate((nominal, perturbed, unloaded)):
-        forces.publish(Float64MultiArray(data=[*map(float, fl), 0.0, 0.0, 0.0]))
+        forces.publish(_forces([*map(float, fl), 0.0, 0.0, 0.0]))
         states.publish(_states(syn, t))
         assert spin_until(ex, lambda: len(got) == k + 1)
         m = got[-1]
@@ -131,8 +138,8 @@ def test_transducer_feedback_matches_the_core(rclpy_context, synergy_file, spin_
     st = [s for d in diags for s in d.status if s.message == 'B unloaded'][-1]
     assert st.level == DiagnosticStatus.WARN
     # bad messages are rejected and counted; the node keeps its last good forces
-    forces.publish(Float64MultiArray(data=[1.0] * 5))
-    forces.publish(Float64MultiArray(data=[float('nan')] * 6))
+    forces.publish(_forces([1.0] * 5, names=PADS[:5]))
+    forces.publish(_forces([float('nan')] * 6))
     bad = _states(syn, t)
     bad.name[0] = 'nose'
     states.publish(bad)
@@ -225,13 +232,13 @@ def test_auto_mode_in_the_chain(rclpy_context, synergy_file, spin_until):
     tf = TransducerFeedback(context=rclpy_context, parameter_overrides=over)
     cn = CompensatorNode(context=rclpy_context, parameter_overrides=over)
     probe = Node('probe', context=rclpy_context)
-    forces = probe.create_publisher(Float64MultiArray, 'foot_forces', QOS_CONTROL)
+    forces = probe.create_publisher(JointState, 'foot_forces', QOS_CONTROL)
     imu = probe.create_publisher(Imu, 'imu', QOS_CONTROL)
     states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
     got = []
     probe.create_subscription(JointState, 'compensation', got.append, QOS_CONTROL)
     ex = _graph(rclpy_context, tf, cn, probe)
-    assert spin_until(ex, lambda: states.get_subscription_count() == 2
+    assert spin_until(ex, lambda: states.get_subscription_count() >= 2
                       and forces.get_subscription_count() and imu.get_subscription_count()
                       and cn.get_publishers_info_by_topic('transducer_feedback')
                       and probe.count_publishers('compensation'))
@@ -239,12 +246,12 @@ def test_auto_mode_in_the_chain(rclpy_context, synergy_file, spin_until):
     W = float(np.sum(bm.analysis.body_mass)) * 9.81
     loaded = forces_from_moments(W, 0.0, 0.0, td.d1, td.d2, td.s, point=p) + [20.0, 0.0, 0.0]
     imu.publish(_imu(0.01, 0.0, 0.0))
-    forces.publish(Float64MultiArray(data=[*map(float, loaded), 0.0, 0.0, 0.0]))
+    forces.publish(_forces([*map(float, loaded), 0.0, 0.0, 0.0]))
     for k in (1, 2):        # the second tick uses the first tick's feedback
         states.publish(_states(syn, t))
         assert spin_until(ex, lambda: len(got) == k and cn.feedback is not None)
     assert cn.path == 'transducer'
-    forces.publish(Float64MultiArray(data=[float(loaded[0]), 0.0, float(loaded[2]), 0, 0, 0]))
+    forces.publish(_forces([float(loaded[0]), 0.0, float(loaded[2]), 0, 0, 0]))
     for k in (3, 4):
         states.publish(_states(syn, t))
         assert spin_until(ex, lambda: len(got) == k)

@@ -17,9 +17,9 @@
 import numpy as np
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from biped_control.model import COORDS
+from biped_control.plant import TRANSDUCER_ORDER
 from biped_control.recording import BagWriter, read_run
 
 
@@ -31,8 +31,9 @@ def test_bag_round_trip(tmp_path):
                         effort=[1.0 * k] * 8)
         js.header.stamp.sec, js.header.stamp.nanosec = 0, 2_000_000 * k
         w.write('joint_states', 2_000_000 * k, serialize_message(js))
-        w.write('foot_forces', 2_000_000 * k,
-                serialize_message(Float64MultiArray(data=[float(k)] * 6)))
+        ff = JointState(name=list(TRANSDUCER_ORDER), effort=[float(k)] * 6)
+        ff.header.stamp = js.header.stamp
+        w.write('foot_forces', 2_000_000 * k, serialize_message(ff))
     w.close()
     assert w.count == 10
     assert list((tmp_path / 'bag').glob('*.mcap'))

@@ -34,10 +34,10 @@ Modes
 Per tick it publishes, in this order: ``/clock`` (rosgraph_msgs/Clock, every
 ``clock_every`` ticks), ``imu`` (sensor_msgs/Imu, frame ``imu``: trunk orientation, gyro,
 accelerometer), ``base_pose`` (geometry_msgs/PoseStamped, frame ``world``: the pelvis),
-``foot_forces`` (std_msgs/Float64MultiArray: the six transducer forces [l_A, l_B, l_C, r_A,
-r_B, r_C] in N of Fig. 9, the touch sensors; on level ground the normal force is the vertical
-one; unstamped, it follows the stamped messages of its tick) — these three only while
-somebody subscribes them — and last ``joint_states``
+``foot_forces`` (sensor_msgs/JointState as a stamped, named vector: name = [l_A, l_B, l_C,
+r_A, r_B, r_C], effort = the six transducer forces in N of Fig. 9, the touch sensors; on level
+ground the normal force is the vertical one) — these three only while somebody subscribes
+them — and last ``joint_states``
 (sensor_msgs/JointState: the 8 internal coordinates, their rates, and as effort the torques
 applied during the previous tick), all with QOS_CONTROL.
 
@@ -70,7 +70,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..model import BipedModel, COORDS
 from ..plant import Plant, TRANSDUCER_ORDER
@@ -152,7 +151,7 @@ class PlantSimulator(BipedNode):
         self._wall_start = self._wall_end = None   # perf_counter at the first step, at the end
         self._messages()
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', QOS_CONTROL)
-        self.pub_forces = self.create_publisher(Float64MultiArray, 'foot_forces', QOS_CONTROL)
+        self.pub_forces = self.create_publisher(JointState, 'foot_forces', QOS_CONTROL)
         self.pub_imu = self.create_publisher(Imu, 'imu', QOS_CONTROL)
         self.pub_pose = self.create_publisher(PoseStamped, 'base_pose', QOS_CONTROL)
         self.pub_state = self.create_publisher(JointState, 'joint_states', QOS_CONTROL)
@@ -184,9 +183,7 @@ class PlantSimulator(BipedNode):
     def _messages(self) -> None:
         """Build the per-tick messages once; publish_tick refills them (no per-tick allocs)."""
         self._m_clock = ClockMsg()
-        self._m_forces = ff = Float64MultiArray()
-        ff.layout.dim = [MultiArrayDimension(label=','.join(TRANSDUCER_ORDER), size=6,
-                                             stride=6)]
+        self._m_forces = JointState(name=list(TRANSDUCER_ORDER))
         self._m_imu = Imu()
         self._m_imu.header.frame_id = 'imu'
         self._m_pose = PoseStamped()
@@ -206,7 +203,8 @@ class PlantSimulator(BipedNode):
         if self.pub_pose.get_subscription_count():
             self._publish_pose(stamp)
         if self.pub_forces.get_subscription_count():
-            self._m_forces.data = array('d', pl.transducer_forces().tolist())
+            self._m_forces.header.stamp = stamp
+            self._m_forces.effort = array('d', pl.transducer_forces().tolist())
             self.pub_forces.publish(self._m_forces)
         qc, dq = pl.joint_state()
         js = self._m_state

@@ -17,7 +17,7 @@
 Each ``joint_states`` message is one control tick.  At its gait time ``t - t0`` (clamped at 0,
 as the function generators hold the first pose before the gait starts) the synergy names the
 anchor foot and the nominal point p of the ZMP law (relative to the anchor's sole point N).
-From the newest ``foot_forces`` of that foot's three pads (F_Az, F_Bz, F_Cz):
+From the tick's ``foot_forces`` of that foot's three pads (F_Az, F_Bz, F_Cz):
 
 * ``M_x, M_y``: eq. 35 about p (:func:`biped_control.transducer.moments_from_forces`), pads
   at their nominal positions in the foot frame: A (-d1, 0), B (d2, s), C (d2, -s).  The other
@@ -38,8 +38,9 @@ From the newest ``foot_forces`` of that foot's three pads (F_Az, F_Bz, F_Cz):
 * whether all three pads of the anchor carry at least ``threshold`` N (the method holds only
   then; an unloaded pad is reported in the diagnostics, e.g. "B unloaded").
 
-Topics: subscribes ``foot_forces`` (std_msgs/Float64MultiArray, [l_A, l_B, l_C, r_A, r_B,
-r_C] N; the newest, which the plant publishes just before the tick's ``joint_states``) and
+Topics: subscribes ``foot_forces`` (sensor_msgs/JointState as a stamped, named vector:
+name = [l_A, l_B, l_C, r_A, r_B, r_C], effort = the forces in N; with ``sync`` those of the
+tick, else the newest) and
 ``joint_states`` (sensor_msgs/JointState, the tick); publishes ``transducer_feedback``
 (sensor_msgs/JointState used as a stamped, named vector: name = FEEDBACK_FIELDS [M_x, M_y,
 dM_x, dM_y, ddpsi, ddtheta, all_loaded], effort = their values in N m, rad/s^2 and 1.0/0.0,
@@ -52,10 +53,10 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from ..control_loop import CompensationParams, FunctionGenerators, TransducerCompensation
 from ..model import BipedModel, COORDS, SIDES
+from ..plant import TRANSDUCER_ORDER
 from ..synergy import Synergy
 from ..zmp import ZmpDynamics
 from ..transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
@@ -72,11 +73,17 @@ PARAMS = (
                   lo=0.0, hi=1e9, read_only=True),
     ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
                   'gait_command may select', read_only=True),
+    ParameterSpec('sync', False, 'compute a tick only with the foot_forces stamped with it '
+                  '(lock-step); false: with the newest', read_only=True),
 )
 
 #: Order of the transducer_feedback array (its layout label).
 FEEDBACK_FIELDS = ('M_x', 'M_y', 'dM_x', 'dM_y', 'ddpsi', 'ddtheta', 'all_loaded')
 FEEDBACK_LABEL = ','.join(FEEDBACK_FIELDS)
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def stamp_seconds(msg) -> float:
@@ -164,12 +171,14 @@ class TransducerFeedback(BipedNode):
         self.switch_time = None
         self.regimes = {id(self.synergy): NominalRegime(self.synergy, self.bm)}
         self.forces = None
+        self.forces_at = {}        # sync: stamp ns -> the six forces of that tick
+        self.waiting = {}          # sync: the tick waiting for its forces
         self.ticks = 0
         self.unloaded: tuple = ()
         self.last = None
         self.counters.update(forces_missing=0, singular=0)
         self.pub = self.create_publisher(JointState, 'transducer_feedback', QOS_CONTROL)
-        self.create_subscription(Float64MultiArray, 'foot_forces', self.on_forces, QOS_CONTROL)
+        self.create_subscription(JointState, 'foot_forces', self.on_forces, QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
         self.create_subscription(Vector3Stamped, 'gait_command', lambda m: switch_to(self, m),
                                  QOS_CONTROL)
@@ -182,14 +191,22 @@ class TransducerFeedback(BipedNode):
             self.regimes[id(syn)] = NominalRegime(syn, self.bm)
         return self.regimes[id(syn)], tg
 
-    def on_forces(self, msg: Float64MultiArray) -> None:
-        """Keep the newest six pad forces."""
-        f = np.asarray(msg.data, float)
+    def on_forces(self, msg: JointState) -> None:
+        """Keep the newest six pad forces (TRANSDUCER_ORDER, in effort); synced, by tick."""
+        if list(msg.name) != list(TRANSDUCER_ORDER):
+            return self.reject(f'foot_forces: names must be {list(TRANSDUCER_ORDER)}')
+        f = np.asarray(msg.effort, float)
         if f.shape != (6,):
             return self.reject(f'foot_forces: {f.size} values, expected 6')
         if not np.all(np.isfinite(f)):
             return self.reject('foot_forces: NaN or inf')
         self.forces = f
+        if self.p['sync']:
+            ns = _ns(msg.header.stamp)
+            self.forces_at[ns] = f
+            waiting = self.waiting.pop(ns, None)
+            if waiting is not None:
+                self.on_state(waiting)
 
     def compute(self, t: float, forces: np.ndarray) -> tuple[str, list]:
         """Return (anchor, the seven FEEDBACK_FIELDS values) at clock time ``t``."""
@@ -213,11 +230,20 @@ class TransducerFeedback(BipedNode):
         checked = check_joint_states(msg)
         if isinstance(checked, str):
             return self.reject(checked)
-        if self.forces is None:
+        forces = self.forces
+        if self.p['sync']:
+            ns = _ns(msg.header.stamp)
+            if ns not in self.forces_at:
+                self.waiting = {ns: msg}          # computed when its forces arrive
+                return
+            forces = self.forces_at[ns]
+            for k in [k for k in self.forces_at if k < ns]:
+                del self.forces_at[k]
+        if forces is None:
             self.counters['forces_missing'] += 1
             return
         try:
-            self.anchor, values = self.compute(stamp_seconds(msg), self.forces)
+            self.anchor, values = self.compute(stamp_seconds(msg), forces)
         except np.linalg.LinAlgError:
             self.counters['singular'] += 1
             return
