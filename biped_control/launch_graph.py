@@ -134,6 +134,7 @@ def node_plan(cfg: dict) -> list:
                       'sync_compensation': cfg['timing'] == 'lockstep'}))
     # the plant starts once every program publisher hears /clock and every tick reader is in
     plan[0][3]['start_clock_subscribers'] = 1 + len(LEG_AND_TRUNK)
+    plan[0][3]['start_push_publishers'] = int(bool(cfg.get('push')))   # the scenario node
     plan[0][3]['start_state_subscribers'] = len(LEG_AND_TRUNK) + bool(cfg.get('bag')) \
         + 2 * (cfg['compensation'] != 'none')
     if cfg['compensation'] != 'none':
@@ -258,17 +259,29 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
         ex = make_executor()
         for n in nodes:
             ex.add_node(n)
-        for mod, _, name, params in plan:
-            if mod == 'plant_simulator':
-                params = {**params, 'exit_when_done': True}
-                if result_file is not None:
-                    params['result_file'] = str(result_file)
+
+        def start(mod, name, params):
             cmd = [sys.executable, '-m', f'biped_control.nodes.{mod}', '--ros-args',
                    '-r', f'__node:={name}']
             for k, v in params.items():
                 cmd += ['-p', f'{k}:={_ros_value(v)}']
             procs.append((name, subprocess.Popen(cmd, env=env, start_new_session=True,
                                                  preexec_fn=_die_with_parent)))
+
+        for mod, _, name, params in plan[1:]:
+            start(mod, name, params)
+        # the plant last, once a gait command has reached every follower: the run then does
+        # not depend on how long discovery took (the push is gated by the plant itself)
+        end = time.monotonic() + 120.0
+        while any(ev[3].startswith('gait') for ev in scenario.events) and rclpy.ok() \
+                and time.monotonic() < end and all(p.poll() is None for _, p in procs):
+            ex.spin_once(timeout_sec=0.05)
+        mod, _, name, params = plan[0]
+        params = {**params, 'exit_when_done': True}
+        if result_file is not None:
+            params['result_file'] = str(result_file)
+        start(mod, name, params)
+        procs.insert(0, procs.pop())
         log(f'launch_graph: {len(procs)} processes started')
         t0 = last = time.monotonic()
         limit = cfg['duration'] * 50 + 60 if cfg['duration'] else math.inf
@@ -342,7 +355,7 @@ def make_recorder(context_kwargs: dict, bag_path: Path):
     from rclpy.node import Node
     import importlib
 
-    from .nodes.common import QOS_CONTROL
+    from .nodes.common import QOS_RECORD
     from .recording import BagWriter, RECORDED, STAMPED
 
     node = Node('recorder', **context_kwargs)
@@ -355,7 +368,7 @@ def make_recorder(context_kwargs: dict, bag_path: Path):
             node.bag.write(topic, node.newest_ns, data)
         pkg, _, name = ty.split('/')
         msg_type = getattr(importlib.import_module(f'{pkg}.msg'), name)
-        node.create_subscription(msg_type, topic, cb, QOS_CONTROL, raw=True)
+        node.create_subscription(msg_type, topic, cb, QOS_RECORD, raw=True)
     return node
 
 

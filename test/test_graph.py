@@ -189,7 +189,10 @@ def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_
     _, comp = _run({**g, 'mode': 'composed'}, tmp_path / 'composed')
     assert len(procs['t']) == len(comp['t']) == 1501
     np.testing.assert_array_equal(procs['q'], comp['q'])
-    np.testing.assert_array_equal(procs['compensation'], comp['compensation'])
+    # dM by tick (the recorder may match the compensator's publisher a few ticks late)
+    common, i, j = np.intersect1d(procs['tc'], comp['tc'], return_indices=True)
+    assert len(common) > 1400
+    np.testing.assert_array_equal(procs['compensation'][i], comp['compensation'][j])
 
 
 def test_ctrl_c_stops_every_process(level_file, tmp_path):

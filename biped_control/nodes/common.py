@@ -30,10 +30,15 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
-#: The control path (commands, states, feedback): reliable, so that lock-step loses nothing;
-#: a short queue, since only the newest sample matters.
-QOS_CONTROL = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+#: The control path (commands, states, feedback): reliable, so that lock-step loses nothing.
+#: Lock-step keeps at most a tick in flight on it; the depth of 100 (0.2 s at 500 Hz) is for
+#: the observers (the recorder in the launcher's process) that may fall behind for a while:
+#: a reliable writer drops what leaves its history before every reader acknowledged it.
+QOS_CONTROL = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+#: The recorder's subscriptions: as QOS_CONTROL with a deep queue, so that it loses no tick.
+QOS_RECORD = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
 #: Programs published ahead of time (function generators, load feedforward): the newest chunk
 #: is kept for late joiners.
 QOS_PROGRAM = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,

@@ -99,6 +99,9 @@ PARAMS = (
     ParameterSpec('start_state_subscribers', 0, 'publish the first tick only once '
                   'joint_states has this many subscribers (the servos, ...)', lo=0, hi=1000,
                   read_only=True),
+    ParameterSpec('start_push_publishers', 0, 'publish the first tick only once push has this '
+                  'many publishers (a scenario that will send one)', lo=0, hi=1000,
+                  read_only=True),
     ParameterSpec('publish_clock', True, 'publish the sim time on /clock'),
     ParameterSpec('clock_every', 1, 'publish /clock every this many ticks (each node on sim '
                   'time pays one callback per /clock message)', lo=1, hi=1000),
@@ -156,7 +159,8 @@ class PlantSimulator(BipedNode):
         self.pub_pose = self.create_publisher(PoseStamped, 'base_pose', QOS_CONTROL)
         self.pub_state = self.create_publisher(JointState, 'joint_states', QOS_CONTROL)
         self.create_subscription(JointState, 'joint_commands', self.on_command, QOS_CONTROL)
-        self.create_subscription(WrenchStamped, 'push', self.on_push, QOS_CONTROL)
+        self.sub_push = self.create_subscription(WrenchStamped, 'push', self.on_push,
+                                                 QOS_CONTROL)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._first = self.create_timer(0.01, self._on_first, clock=wall)
         if self.p['mode'] == 'lockstep':
@@ -269,7 +273,8 @@ class PlantSimulator(BipedNode):
         """Publish tick 0 once the expected subscribers of /clock and joint_states matched."""
         need = ((self.pub_clock, self.p['start_clock_subscribers']),
                 (self.pub_state, self.p['start_state_subscribers']))
-        if any(pub.get_subscription_count() < n for pub, n in need):
+        if any(pub.get_subscription_count() < n for pub, n in need) \
+                or self.sub_push.get_publisher_count() < self.p['start_push_publishers']:
             return                          # a node still joining would miss the first ticks
         self._first.cancel()
         self._first_done = True
