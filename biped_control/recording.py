@@ -66,6 +66,12 @@ class BagWriter:
         self.writer.close()
 
 
+def _last_per_stamp(stamps: np.ndarray) -> np.ndarray:
+    """Return the indices of the last message of each distinct stamp, in order."""
+    _, first_rev = np.unique(stamps[::-1], return_index=True)
+    return np.sort(len(stamps) - 1 - first_rev)
+
+
 def read_run(path: Path) -> dict:
     """Return the recorded joint states (one per tick), forces, poses and dM of a bag as arrays.
 
@@ -103,20 +109,15 @@ def read_run(path: Path) -> dict:
                 out['tb'].append(stamp)
     res = {k: np.array(v) for k, v in out.items()}
     if len(res['t']):
-        # a lock-step plant re-publishes its first tick until every servo answered: keep the
-        # last message of each tick
-        _, first_rev = np.unique(res['t'][::-1], return_index=True)
-        keep = np.sort(len(res['t']) - 1 - first_rev)
+        # a lock-step plant re-publishes a tick until every servo answered: keep the last
+        # message of each tick, for every stream
+        keep = _last_per_stamp(res['t'])
         for k in ('t', 'q', 'dq', 'tau'):
             res[k] = res[k][keep]
-    if len(res['tc']):                   # likewise dM: the last of each tick
-        _, first_rev = np.unique(res['tc'][::-1], return_index=True)
-        keep = np.sort(len(res['tc']) - 1 - first_rev)
-        res['tc'], res['compensation'] = res['tc'][keep], res['compensation'][keep]
-    for k, tk in (('forces', 'tf'), ('base', 'tb')):      # one per tick, as the joint states
+    for k, tk in (('compensation', 'tc'), ('forces', 'tf'), ('base', 'tb')):
         if len(res[tk]):
-            _, first_rev = np.unique(res[tk][::-1], return_index=True)
-            res[k] = res[k][np.sort(len(res[tk]) - 1 - first_rev)]
+            keep = _last_per_stamp(res[tk])
+            res[k], res[tk] = res[k][keep], res[tk][keep]
     return res
 
 

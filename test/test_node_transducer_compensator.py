@@ -87,6 +87,21 @@ def _forces(values, names=PADS):
     return JointState(name=list(names), effort=[float(v) for v in values])
 
 
+def _compensator_inputs(ctx, cn, spin_until):
+    """Return (probe, imu, feedback and state publishers, received dM, executor) around cn."""
+    probe = Node('probe', context=ctx)
+    imu = probe.create_publisher(Imu, 'imu', QOS_CONTROL)
+    fb = probe.create_publisher(JointState, 'transducer_feedback', QOS_CONTROL)
+    states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
+    got = []
+    probe.create_subscription(JointState, 'compensation', got.append, QOS_CONTROL)
+    ex = _graph(ctx, cn, probe)
+    assert spin_until(ex, lambda: imu.get_subscription_count() and fb.get_subscription_count()
+                      and states.get_subscription_count()
+                      and probe.count_publishers('compensation'))
+    return probe, imu, fb, states, got, ex
+
+
 def _graph(ctx, *nodes):
     ex = SingleThreadedExecutor(context=ctx)
     for n in nodes:
@@ -157,16 +172,7 @@ def test_compensator_paths_match_the_reference(rclpy_context, synergy_file, spin
     i, t = _single_support_sample(syn)
     cn = CompensatorNode(context=rclpy_context, parameter_overrides=[
         Parameter('synergy_file', value=str(synergy_file)), Parameter('mode', value='auto')])
-    probe = Node('probe', context=rclpy_context)
-    imu = probe.create_publisher(Imu, 'imu', QOS_CONTROL)
-    fb = probe.create_publisher(JointState, 'transducer_feedback', QOS_CONTROL)
-    states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
-    got = []
-    probe.create_subscription(JointState, 'compensation', got.append, QOS_CONTROL)
-    ex = _graph(rclpy_context, cn, probe)
-    assert spin_until(ex, lambda: imu.get_subscription_count() and fb.get_subscription_count()
-                      and states.get_subscription_count()
-                      and probe.count_publishers('compensation'))
+    probe, imu, fb, states, got, ex = _compensator_inputs(rclpy_context, cn, spin_until)
     ref = GyroCompensation(syn)
     fg = FunctionGenerators(syn, 0.0)
 
@@ -323,16 +329,7 @@ def test_synced_compensator_takes_the_inputs_of_its_tick(rclpy_context, synergy_
     cn = CompensatorNode(context=rclpy_context, parameter_overrides=over + [
         Parameter('sync', value=True)])
     ref = CompensatorNode(context=rclpy_context, parameter_overrides=over)
-    probe = Node('probe', context=rclpy_context)
-    imu = probe.create_publisher(Imu, 'imu', QOS_CONTROL)
-    fb = probe.create_publisher(JointState, 'transducer_feedback', QOS_CONTROL)
-    states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
-    got = []
-    probe.create_subscription(JointState, 'compensation', got.append, QOS_CONTROL)
-    ex = _graph(rclpy_context, cn, probe)
-    assert spin_until(ex, lambda: imu.get_subscription_count() and fb.get_subscription_count()
-                      and states.get_subscription_count()
-                      and probe.count_publishers('compensation'))
+    probe, imu, fb, states, got, ex = _compensator_inputs(rclpy_context, cn, spin_until)
     later = _stamped(_imu(0.3, 0.1, 2.0), t + 0.002)          # the next tick's imu: not used
     now_imu = _stamped(_imu(0.05, -0.02, 0.3), t)
     feedback = _stamped(_fb([1.0, 2.0, 1.0, 2.0, 0.3, -0.2, 0.0]), t)   # a pad unloaded: gyro

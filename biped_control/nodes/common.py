@@ -46,6 +46,11 @@ QOS_PROGRAM = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def stamp_ns(stamp) -> int:
+    """Return a builtin_interfaces/Time (a header stamp) in integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 class ParameterSpec:
     """A parameter to declare: default, description, range, read-only flag."""
 

@@ -60,7 +60,7 @@ from sensor_msgs.msg import Imu, JointState
 from ..control_loop import CompensationParams, FunctionGenerators, GyroCompensation
 from ..model import COORDS
 from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node, stamp_ns
 from .function_generator import dominant, make_schedule, switch_to
 from .transducer_feedback import check_joint_states, FEEDBACK_FIELDS
 
@@ -160,7 +160,7 @@ class CompensatorNode(BipedNode):
         """Sync mode: file ``value`` under its tick and compute that tick if it is complete."""
         if not self.p['sync']:
             return
-        ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        ns = stamp_ns(msg.header.stamp)
         self.by_tick[kind][ns] = value
         self._try(ns)
 

@@ -43,7 +43,7 @@ from ..model import COORDS
 from ..program import ProgramWindow
 from ..servo import PneumaticServo, ServoParams
 from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node, stamp_ns
 from .load_feedforward import SERVO_PARAMS, servo_bank
 
 PARAMS = (
@@ -63,7 +63,7 @@ PARAMS = (
 
 def _window(msg: JointTrajectory, column: int) -> ProgramWindow:
     # knot times in integer ns, then seconds: one knot is the same float in every window
-    t0 = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    t0 = stamp_ns(msg.header.stamp)
     times = [(t0 + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec) / 1e9
              for p in msg.points]
     q = [p.positions[column] for p in msg.points]
@@ -153,8 +153,7 @@ class JointServo(BipedNode):
             return self.reject('compensation: NaN or inf')
         self.dM = v
         if self._synced():
-            st = msg.header.stamp
-            ns = st.sec * 1_000_000_000 + st.nanosec
+            ns = stamp_ns(msg.header.stamp)
             self.dM_at[ns] = v
             waiting = self.waiting.pop(ns, None)
             if waiting is not None:
@@ -189,7 +188,7 @@ class JointServo(BipedNode):
             return
         dM = self.dM if self.p['use_compensation'] else 0.0
         if self._synced():
-            ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+            ns = stamp_ns(stamp)
             if ns not in self.dM_at:
                 self.waiting = {ns: msg}            # answered when its dM arrives
                 return

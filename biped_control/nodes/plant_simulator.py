@@ -74,7 +74,7 @@ from sensor_msgs.msg import Imu, JointState
 from ..model import BipedModel, COORDS
 from ..plant import Plant, TRANSDUCER_ORDER
 from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node, stamp_ns
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz: the plant starts in its pose at phase 0',
@@ -109,10 +109,6 @@ PARAMS = (
 
 #: Wall time (s) between re-publications of tick 0 while lockstep waits for its first commands.
 KICK_PERIOD = 0.2
-
-
-def _stamp_ns(msg) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 class PlantSimulator(BipedNode):
@@ -346,7 +342,7 @@ class PlantSimulator(BipedNode):
                                'efforts')
         if not all(math.isfinite(v) for v in msg.effort):
             return self.reject('joint_commands: NaN or inf effort')
-        ns = _stamp_ns(msg)
+        ns = stamp_ns(msg.header.stamp)
         sent = getattr(self, '_sent', None)
         if sent is not None and ns == sent[0]:     # tick latency: state out -> all 8 back
             sent[2].update(names)
@@ -383,7 +379,7 @@ class PlantSimulator(BipedNode):
         force = np.array([f.x, f.y, f.z], dtype=float)
         if not np.all(np.isfinite(force)):
             return self.reject('push: NaN or inf force')
-        ns = _stamp_ns(msg)
+        ns = stamp_ns(msg.header.stamp)
         if ns > self.tick * self.period_ns:
             self.pushes_due.append((ns, body, force))
             self.pushes_due.sort(key=lambda x: x[0])

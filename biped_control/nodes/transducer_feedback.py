@@ -61,7 +61,7 @@ from ..synergy import Synergy
 from ..zmp import ZmpDynamics
 from ..transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
                           moments_from_forces, solve_increments, unloaded_transducers)
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node
+from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node, stamp_ns
 from .function_generator import dominant, make_schedule, switch_to
 
 PARAMS = (
@@ -80,10 +80,6 @@ PARAMS = (
 #: Order of the transducer_feedback array (its layout label).
 FEEDBACK_FIELDS = ('M_x', 'M_y', 'dM_x', 'dM_y', 'ddpsi', 'ddtheta', 'all_loaded')
 FEEDBACK_LABEL = ','.join(FEEDBACK_FIELDS)
-
-
-def _ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def stamp_seconds(msg) -> float:
@@ -202,7 +198,7 @@ class TransducerFeedback(BipedNode):
             return self.reject('foot_forces: NaN or inf')
         self.forces = f
         if self.p['sync']:
-            ns = _ns(msg.header.stamp)
+            ns = stamp_ns(msg.header.stamp)
             self.forces_at[ns] = f
             waiting = self.waiting.pop(ns, None)
             if waiting is not None:
@@ -232,7 +228,7 @@ class TransducerFeedback(BipedNode):
             return self.reject(checked)
         forces = self.forces
         if self.p['sync']:
-            ns = _ns(msg.header.stamp)
+            ns = stamp_ns(msg.header.stamp)
             if ns not in self.forces_at:
                 self.waiting = {ns: msg}          # computed when its forces arrive
                 return
