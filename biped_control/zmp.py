@@ -64,6 +64,7 @@ Misprints in the paper (as printed in /work/shared/seed)
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Sequence
 
 import mujoco
@@ -140,6 +141,7 @@ class ZmpDynamics:
         # work arrays
         self._J = {sd: np.zeros((6, m.nv)) for sd in SIDES}   # sole-site Jacobian (point, rot)
         self._Jd = np.zeros((6, m.nv))
+        self._Jw = np.zeros((6, m.nv))
         self._Jbinv = np.eye(6)                                # inverse of J[:, :6]
         self._G = np.zeros((m.nv, len(STAR_COORDS)))           # dq/dphi* (qvel = G phi*')
         self._G[:, :len(COORDS)] = self.C
@@ -200,25 +202,45 @@ class ZmpDynamics:
 
     def place(self, coords: Sequence[float], dcoords: Sequence[float] | None = None,
               ddcoords: Sequence[float] | None = None, anchor: str = 'l',
-              anchor_pos: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
-        """Set the full state from the internal coordinates with the anchor foot fixed and flat.
+              anchor_pos: Sequence[float] = (0.0, 0.0, 0.0), pivot: str = 'flat') -> None:
+        """Set the full state from the internal coordinates with the anchor foot on the ground.
 
-        The anchor sole site is put at ``anchor_pos`` with the foot frame aligned with the world;
-        the base velocity solves ``J_b v_b = -J_j qdot`` and the base acceleration
-        ``J_b a_b = -(J_j qdd + Jdot qdot)`` (``J`` the 6-row sole-site Jacobian, ``Jdot`` from
-        ``mj_jacDot``), so the sole has zero velocity and acceleration.  Then the inverse
-        dynamics is run: the required ground wrench is ready for :meth:`ground_wrench`.
-        ``dcoords``/``ddcoords`` default to zero.
+        ``pivot = 'flat'`` (the whole-foot phase b of Fig. 5): the anchor sole site is put at
+        ``anchor_pos`` with the foot frame aligned with the world; the base velocity solves
+        ``J_b v_b = -J_j qdot`` and the base acceleration ``J_b a_b = -(J_j qdd + Jdot qdot)``
+        (``J`` the 6-row sole-site Jacobian, ``Jdot`` from ``mj_jacDot``), so the sole has zero
+        velocity and acceleration.
+
+        ``pivot = 'sole'``: the same whole-foot phase for a program whose pelvis stays level
+        (the biometric one): the foot pitch the joints give (zero up to the program's series
+        error) turns about N, which stays at ``anchor_pos``; the base keeps the world
+        orientation, as below.
+
+        ``pivot = 'heel'`` or ``'toe'`` (phases a and c of Fig. 5): the foot rolls on its heel
+        pad A, resp. on the line of its pads B-C, and its pitch rho is whatever the leg joints
+        give with the pelvis level (the kinematic algorithm keeps the pelvis level, so the
+        program's ankle angle carries the foot's rotation).  The base keeps the world
+        orientation (no angular velocity or acceleration); the pad centre, fixed to the foot,
+        rolls without slipping: it lies at ``r`` above the ground and ``r rho`` ahead of where it
+        is when the foot is flat with its sole point N at ``anchor_pos`` (``r`` the pad radius),
+        with velocity ``r rho'`` and acceleration ``r rho''`` along x.  ``anchor_pos`` is thus
+        always the footprint (N of the flat foot).
+
+        Then the inverse dynamics is run: the required ground wrench is ready for
+        :meth:`ground_wrench`.  ``dcoords``/``ddcoords`` default to zero.
         """
         c = np.asarray(coords, dtype=float)
         dc = np.zeros(len(COORDS)) if dcoords is None else np.asarray(dcoords, dtype=float)
         ddc = np.zeros(len(COORDS)) if ddcoords is None else np.asarray(ddcoords, dtype=float)
         if c.shape != (8,) or dc.shape != (8,) or ddc.shape != (8,):
             raise ValueError('coords, dcoords and ddcoords must have 8 entries (model.COORDS)')
-        self._place(c, dc, ddc, anchor, np.asarray(anchor_pos, dtype=float))
+        self._place(c, dc, ddc, anchor, np.asarray(anchor_pos, dtype=float), pivot)
 
     def _place(self, c: np.ndarray, dc: np.ndarray, ddc: np.ndarray, anchor: str,
-               anchor_pos: np.ndarray) -> None:
+               anchor_pos: np.ndarray, pivot: str = 'flat') -> None:
+        if pivot != 'flat':
+            self._place_rolling(c, dc, ddc, anchor, anchor_pos, pivot)
+            return
         m, d = self.m, self.data
         self._set_pose(c, anchor, anchor_pos)
         self._base_jacobian_inverse()
@@ -234,6 +256,66 @@ class ZmpDynamics:
         qacc = self._qacc
         qacc[self._v_adr] = ddc[self._src]
         qacc[0:6] = Gb @ ddc - Ji @ (self._Jd @ qvel)
+        mujoco.mj_inverseSkip(m, d, _STAGE_VEL, 1)
+        self._placed = True
+
+    def _pivot_point(self, anchor: str, pivot: str) -> np.ndarray:
+        """Return the centre of the rolling pad(s) of ``pivot`` in the foot body frame."""
+        pads = self.bm.foot.pads
+        if pivot == 'sole':
+            return self.bm.foot.nominal
+        if pivot == 'heel':
+            return pads[0]
+        if pivot == 'toe':
+            return 0.5 * (pads[1] + pads[2])
+        raise ValueError(f"pivot must be 'flat', 'sole', 'heel' or 'toe', got {pivot!r}")
+
+    def _place_rolling(self, c: np.ndarray, dc: np.ndarray, ddc: np.ndarray, anchor: str,
+                       anchor_pos: np.ndarray, pivot: str) -> None:
+        """Place the biped rolling on the heel or toe pads of the anchor foot (see place)."""
+        m, d = self.m, self.data
+        if anchor not in SIDES:
+            raise ValueError(f"anchor must be 'l' or 'r', got {anchor!r}")
+        pf = self._pivot_point(anchor, pivot)
+        nf = self.bm.foot.nominal
+        r = 0.0 if pivot == 'sole' else float(self.bm.params.transducers.radius)
+        qpos = self._qpos
+        qpos[self._q_adr] = c[self._src]
+        qpos[0:7] = _IDENTITY_POSE
+        mujoco.mj_kinematics(m, d)
+        body = self._foot_body[anchor]
+        R = d.xmat[body].reshape(3, 3)
+        rho = math.atan2(R[0, 2], R[0, 0])          # foot pitch about +y (toe down > 0)
+        p0 = R @ pf + d.xpos[body]                   # pad centre with the base at the origin
+        target = np.array([anchor_pos[0] + (pf[0] - nf[0]) + r * rho,
+                           anchor_pos[1] + (pf[1] - nf[1]),
+                           anchor_pos[2] + (pf[2] - nf[2])])
+        self._Rb[:] = np.eye(3)
+        self._xb[:] = target - p0
+        qpos[0:3] = self._xb
+        mujoco.mj_fwdPosition(m, d)
+        self.anchor = anchor
+        self.anchor_pos = anchor_pos
+        point = R @ pf + d.xpos[body]
+        jp, jr = self._Jrows[anchor]
+        mujoco.mj_jac(m, d, jp, jr, point, body)
+        Gb = self._Gb
+        Gb[:] = 0.0
+        JC_p = jp @ self.C                           # point velocity per coordinate (base still)
+        JC_r = jr[1] @ self.C                        # foot pitch rate per coordinate
+        Gb[0:3] = -JC_p
+        Gb[0] += r * JC_r
+        qvel = self._qvel
+        qvel[self._v_adr] = dc[self._src]
+        qvel[0:6] = Gb @ dc
+        mujoco.mj_fwdVelocity(m, d)
+        jdp, jdr = self._Jdrows
+        mujoco.mj_jacDot(m, d, jdp, jdr, point, body)
+        qacc = self._qacc
+        qacc[self._v_adr] = ddc[self._src]
+        qacc[0:6] = Gb @ ddc
+        qacc[0:3] -= jdp @ qvel
+        qacc[0] += r * float(jdr[1] @ qvel)
         mujoco.mj_inverseSkip(m, d, _STAGE_VEL, 1)
         self._placed = True
 
@@ -293,7 +375,7 @@ class ZmpDynamics:
 
     def connection_equations(self, coords: Sequence[float], dcoords: Sequence[float],
                              dd_legs: Sequence[float], p: Sequence[float], anchor: str = 'l',
-                             anchor_pos: Sequence[float] = (0.0, 0.0, 0.0)
+                             anchor_pos: Sequence[float] = (0.0, 0.0, 0.0), pivot: str = 'flat'
                              ) -> tuple[np.ndarray, np.ndarray]:
         """Return (M0, Q) with (M_x, M_y) = M0 + Q @ (psi'', theta'') about ``p`` (eq. 1).
 
@@ -308,7 +390,7 @@ class ZmpDynamics:
         ddc = self._ddc
         ddc[:6] = dd_legs
         self._place(np.asarray(coords, dtype=float), np.asarray(dcoords, dtype=float), ddc,
-                    anchor, np.asarray(anchor_pos, dtype=float))
+                    anchor, np.asarray(anchor_pos, dtype=float), pivot)
         H = self._H
         mujoco.mj_fullM(self.m, self.data, H)
         L2 = self._moment_map(np.asarray(p, dtype=float))
@@ -318,13 +400,14 @@ class ZmpDynamics:
 
     def solve_accelerations(self, coords: Sequence[float], dcoords: Sequence[float],
                             dd_legs: Sequence[float], p: Sequence[float], anchor: str = 'l',
-                            anchor_pos: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+                            anchor_pos: Sequence[float] = (0.0, 0.0, 0.0),
+                            pivot: str = 'flat') -> np.ndarray:
         """Return (psi'', theta'') that make M_x = M_y = 0 about ``p`` (eqs. 12-13 solved).
 
         Raises ``np.linalg.LinAlgError`` when ``Q`` is singular (the compensating coordinates
         cannot move the ZMP in some direction).
         """
-        M0, Q = self.connection_equations(coords, dcoords, dd_legs, p, anchor, anchor_pos)
+        M0, Q = self.connection_equations(coords, dcoords, dd_legs, p, anchor, anchor_pos, pivot)
         (a, b), (c, e) = Q.tolist()
         m0, m1 = M0.tolist()
         det = a * e - b * c
@@ -338,7 +421,8 @@ class ZmpDynamics:
     def joint_loads(self, coords: Sequence[float], dcoords: Sequence[float],
                     ddcoords: Sequence[float], anchor: str = 'l',
                     anchor_pos: Sequence[float] = (0.0, 0.0, 0.0),
-                    alpha: float = 1.0) -> np.ndarray:
+                    alpha: float = 1.0, pivot: str = 'flat',
+                    other_pivot: str = 'flat') -> np.ndarray:
         """Return the 8 drive torques F_Lj (order of COORDS) with the ground acting at the feet.
 
         The required ground wrench (F, M) is split between the feet; foot ``i`` gets the force
@@ -354,15 +438,19 @@ class ZmpDynamics:
         Jacobian: joint torques ``= qfrc_inverse - sum_i J_i^T W_i`` (the free-joint rows then
         vanish), and the drive torques are ``C^T`` of that: theta's drive is the sum of the four
         roll-joint torques.  The foot wrenches of the last call are kept in ``foot_wrenches``.
+
+        A foot that rolls on its heel or toe pads (``pivot``, ``other_pivot``: 'heel', 'toe',
+        Fig. 5's phases a and c) is loaded at the ground point under the rolling pad centre
+        instead of its sole point N (:meth:`support_point`).
         """
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f'alpha must lie in [0, 1], got {alpha}')
-        self.place(coords, dcoords, ddcoords, anchor, anchor_pos)
+        self.place(coords, dcoords, ddcoords, anchor, anchor_pos, pivot)
         m, d = self.m, self.data
         F, MO = self.ground_wrench()
         other = _other(anchor)
-        Na = np.array(d.site_xpos[self._site[anchor]])
-        No = np.array(d.site_xpos[self._site[other]])
+        Na = self.support_point(anchor, pivot)
+        No = self.support_point(other, other_pivot)
         Nw = alpha * Na + (1.0 - alpha) * No
         P = self.zmp_point(Nw[2])
         MPz = float(MO[2] - (P[0] * F[1] - P[1] * F[0]))
@@ -375,17 +463,31 @@ class ZmpDynamics:
             self.foot_wrenches[side] = (Wi[:3], Wi[3:], N)
             if share == 0.0:
                 continue
-            J = self._J[side]
-            if side != anchor:
-                mujoco.mj_jacSite(m, d, J[:3], J[3:], self._site[side])
+            J = self._Jw
+            mujoco.mj_jac(m, d, J[:3], J[3:], N, self._foot_body[side])
             qfrc -= J.T @ Wi
         self.base_residual = qfrc[:6].copy()
         return self.C.T @ qfrc
 
+    def support_point(self, side: str, pivot: str = 'flat') -> np.ndarray:
+        """Return the nominal support point of a foot in the placed state (world).
+
+        'flat': its sole point N; 'heel' / 'toe': the ground point under the centre of the
+        rolling pad A, resp. of the pads B-C (the points the ZMP law of Fig. 5 uses).
+        """
+        self._check()
+        if pivot in ('flat', 'sole'):
+            return np.array(self.data.site_xpos[self._site[side]])
+        pf = self._pivot_point(side, pivot)
+        body = self._foot_body[side]
+        c = self.data.xmat[body].reshape(3, 3) @ pf + self.data.xpos[body]
+        c[2] -= float(self.bm.params.transducers.radius)
+        return c
+
     # ------------------------------------------------------------------ eqs. 25-28
     def sensitivity(self, coords: Sequence[float], dcoords: Sequence[float] | None = None,
-                    anchor: str = 'l', anchor_pos: Sequence[float] = (0.0, 0.0, 0.0)
-                    ) -> tuple[np.ndarray, np.ndarray]:
+                    anchor: str = 'l', anchor_pos: Sequence[float] = (0.0, 0.0, 0.0),
+                    pivot: str = 'flat') -> tuple[np.ndarray, np.ndarray]:
         """Return (A, B): the sensitivity matrix of eqs. 27-28 and the matrix B of eq. 25.
 
         phi* = STAR_COORDS (the 8 COORDS, xi_s, xi_f).  ``G = dq/dphi*`` (nv x 10) holds, for
@@ -406,14 +508,21 @@ class ZmpDynamics:
         eq. 30 ``dM = A B^-1 d(beta'')``.
         """
         B = self.external_matrix(anchor)
-        self._star_map(coords, anchor, anchor_pos)
+        self._star_map(coords, anchor, anchor_pos, pivot)
         A = self._G[:, :8].T @ self._H @ self._G
         return A, B
 
     def _star_map(self, coords: Sequence[float], anchor: str,
-                  anchor_pos: Sequence[float]) -> None:
-        """Place the biped at rest and fill G = dq/dphi* (nv x 10) and H (mj_fullM)."""
-        self.place(coords, None, None, anchor, anchor_pos)
+                  anchor_pos: Sequence[float], pivot: str = 'flat') -> None:
+        """Place the biped at rest and fill G = dq/dphi* (nv x 10) and H (mj_fullM).
+
+        The coordinate columns hold the anchor foot still in its placed pose (eq. 27's drives
+        act with the foot on the ground, whatever its phase).
+        """
+        self.place(coords, None, None, anchor, anchor_pos, pivot)
+        if pivot != 'flat':
+            self._base_jacobian_inverse()
+            self._Gb[:] = -(self._Jbinv @ (self._J[self.anchor] @ self.C))
         G = self._G
         G[:6, 8] = self._Jbinv[:, 4]      # unit angular velocity about world y, N fixed
         G[:6, 9] = self._Jbinv[:, 3]      # unit angular velocity about world x, N fixed
@@ -455,7 +564,7 @@ class ZmpDynamics:
 def moments_sum_formula(zd: ZmpDynamics, traj: Callable[[float], Sequence[float]], t: float,
                         p: Sequence[float], anchor: str = 'l',
                         anchor_pos: Sequence[float] = (0.0, 0.0, 0.0),
-                        h: float = 2e-4) -> tuple[np.ndarray, np.ndarray]:
+                        h: float = 2e-4, pivot: str = 'flat') -> tuple[np.ndarray, np.ndarray]:
     """Return (F, M_p) from the sums of eqs. 12-13 and 31-33, independently of ``mj_inverse``.
 
     ``F = sum_i m_i (a_i - g)`` and ``M_p = sum_i [(r_i - p) x m_i (a_i - g) + d/dt(I_i w_i)]``:
@@ -464,13 +573,18 @@ def moments_sum_formula(zd: ZmpDynamics, traj: Callable[[float], Sequence[float]
     trajectory ``traj(t) -> coords``; ``a_i`` is the central second difference of the body CoM
     ``xipos``, ``w_i`` the world angular velocity from ``log(R(t+h) R(t-h)^T) / 2h`` of the
     principal-inertia frame ``ximat``, and the rate of the angular momentum ``R I R^T w`` a
-    central difference.  Truncation error O(h^2).
+    central difference.  Truncation error O(h^2).  ``pivot``: the anchor's contact phase, as
+    in :meth:`ZmpDynamics.place` (only the poses are taken from it).
     """
     m, d = zd.m, zd.data
     ap = np.asarray(anchor_pos, dtype=float)
     X, R = [], []
     for k in range(-2, 3):
-        zd._set_pose(np.asarray(traj(t + k * h), dtype=float), anchor, ap)
+        c = np.asarray(traj(t + k * h), dtype=float)
+        if pivot == 'flat':
+            zd._set_pose(c, anchor, ap)
+        else:                          # the pose of the rolling placement (positions only)
+            zd.place(c, None, None, anchor, ap, pivot)
         X.append(np.array(d.xipos[1:]))
         R.append(np.array(d.ximat[1:]).reshape(-1, 3, 3))
     zd._placed = False
