@@ -64,7 +64,7 @@ import numpy as np
 from .model import BipedModel, PROGRAM_JOINTS
 from .params import ConfigError, default_config_path, get, load_yaml
 
-GAIT_KINDS = ('level', 'upstairs', 'downstairs')
+GAIT_KINDS = ('level', 'level_flat', 'upstairs', 'downstairs')
 _DATA = Path(__file__).resolve().parent / 'data'
 
 
@@ -99,6 +99,7 @@ class GaitSpec:
     max_vertical_accel: float      #: in g, bound on the pelvis's vertical acceleration
     nosing_ahead: float            #: m, stairs: the nosing in front of a footprint, ahead of N
     zmp: ZmpLawSpec
+    biometric: object = None       #: BiometricSpec: the leg program from Winter's data
 
 
 def _maybe_data(d: Mapping, key: str, path: str, lo: float, hi: float) -> float | str | None:
@@ -114,6 +115,8 @@ def parse_gait(data: Mapping, kind: str) -> GaitSpec:
     gaits = get(data, 'gaits', '', 'map')
     g = get(gaits, kind, 'gaits', 'map')
     path = f'gaits.{kind}'
+    if 'biometric' in g:
+        return _parse_biometric_gait(g, kind, path)
     z = get(g, 'zmp', path, 'map')
     zp = f'{path}.zmp'
     ds = get(g, 'double_support', path, lo=0.0, hi=0.9)
@@ -153,6 +156,23 @@ def parse_gait(data: Mapping, kind: str) -> GaitSpec:
         max_vertical_accel=get(g, 'max_vertical_accel', path, lo=0.0, hi=0.9),
         nosing_ahead=get(g, 'nosing_ahead', path, lo=0.0, hi=1.0),
         zmp=law)
+
+
+def _parse_biometric_gait(g: Mapping, kind: str, path: str) -> GaitSpec:
+    """Parse a gait whose legs come from biometric data: only ``period`` and ``biometric``."""
+    from .biometric import WINTER_STANCE, parse_biometric
+    unknown = sorted(set(g) - {'period', 'biometric'})
+    if unknown:
+        raise ConfigError(f'{path}.{unknown[0]}: not a key of a biometric gait (it has only '
+                          'period and biometric)')
+    bio = parse_biometric(get(g, 'biometric', path, 'map'), f'{path}.biometric')
+    law = ZmpLawSpec(t_ab=bio.foot_flat * 2, t_bc=bio.heel_off * 2, blend=0.0, heel=0.0,
+                     centre=0.0, toe=0.0, lateral=0.0)
+    return GaitSpec(kind=kind, step_length=0.0,                 # the step follows from the data
+                    period=get(g, 'period', path, lo=0.2, hi=10.0), rise=0.0,
+                    double_support=2 * (WINTER_STANCE - 0.5), pelvis_bob=None, swing_lift=0.0,
+                    toe_off=0.0, max_leg_extension=1.0, swing_lead=0.0, refine=0,
+                    max_vertical_accel=0.0, nosing_ahead=0.0, zmp=law, biometric=bio)
 
 
 def load_gait(kind: str = 'level', path: str | None = None) -> GaitSpec:
@@ -662,6 +682,34 @@ class KinematicProgram:
     def speed(self) -> float:
         """Mean walking speed, m/s."""
         return self.step / self.half
+
+    def phase(self, tau: float) -> str:
+        """Return the anchor foot's contact phase at local time tau: always flat here."""
+        return 'flat'
+
+    def other_phase(self, tau: float) -> str:
+        """Return the rear foot's phase: rolling on its toe pads in double support."""
+        return 'toe' if tau < self.t_ds else 'swing'
+
+    def phase_breaks(self) -> list:
+        """Return the times in (0, T/2) where the ZMP law switches (stepwise law only)."""
+        law = self.spec.zmp
+        brk = [self.t_ds] if self.t_ds > 0 else []
+        if law.blend == 0.0:
+            brk += [law.t_ab * self.half, law.t_bc * self.half]
+        return sorted({b for b in brk if 0 < b < self.half})
+
+
+def make_program(bm: BipedModel, spec: GaitSpec, S: float = 1.0, T: float | None = None):
+    """Return the kinematic program of a gait (BiometricProgram or KinematicProgram).
+
+    From biometric data when the gait has a ``biometric`` section (level walking), else the
+    footprint-path synthesis (level_flat and the stairs).
+    """
+    if spec.biometric is not None:
+        from .biometric import BiometricProgram
+        return BiometricProgram(bm, spec, S=S, T=T)
+    return KinematicProgram(bm, spec, S=S, T=T)
 
 
 def program_joint_names() -> tuple:

@@ -41,12 +41,12 @@ from biped_control.zmp import ZmpDynamics
 
 #: The programs under test: key -> (gait kind, S, T or None for the file's period).
 CASES = {
-    'level': ('level', 1.0, None),
+    'level_flat': ('level_flat', 1.0, None),
     'upstairs': ('upstairs', 1.0, None),
     'downstairs': ('downstairs', 1.0, None),
-    'level_S0.8': ('level', 0.8, None),
-    'level_S1.2': ('level', 1.2, None),
-    'level_T2_S0.6': ('level', 0.6, 2.0),
+    'level_S0.8': ('level_flat', 0.8, None),
+    'level_S1.2': ('level_flat', 1.2, None),
+    'level_T2_S0.6': ('level_flat', 0.6, 2.0),
 }
 KEYS = tuple(CASES)
 POS_TOL = 5e-4       # m, a foot that should stand still (brief: 0.5 mm)
@@ -117,7 +117,7 @@ def programs(built):
 @pytest.fixture(scope='module')
 def stepwise(bm: BipedModel) -> KinematicProgram:
     """Return the level program with the paper's stepwise ZMP law (blend = 0), lateral 1 cm."""
-    spec = load_gait('level')
+    spec = load_gait('level_flat')
     spec = dataclasses.replace(spec, zmp=dataclasses.replace(spec.zmp, blend=0.0, lateral=0.01))
     return KinematicProgram(bm, spec)
 
@@ -502,9 +502,9 @@ def test_step_length_scales_with_S_and_speed_is_step_per_half_period(bm, zd, pro
     The speed is measured on the placed biped: the mean over a period of the pelvis velocity
     when the anchor changes every half step.
     """
-    L0 = load_gait('level').step_length
+    L0 = load_gait('level_flat').step_length
     w = bm.params.hip_width
-    for key in ('level_S0.8', 'level', 'level_S1.2', 'level_T2_S0.6'):
+    for key in ('level_S0.8', 'level_flat', 'level_S1.2', 'level_T2_S0.6'):
         prog = programs(key)
         assert prog.step == pytest.approx(prog.S * L0)
         fp = np.array([prog.anchor_position(k) for k in range(-2, 6)])
@@ -535,8 +535,8 @@ def test_doubling_the_period_keeps_the_footprints_and_foot_paths(bm, zd, program
     The joint angles differ (the pelvis plan depends on T); the swing foot, placed from the
     joint program, must pass through the same points at the same fraction of the period.
     """
-    p1 = programs('level')
-    p2 = KinematicProgram(bm, load_gait('level'), 1.0, 2 * p1.T)
+    p1 = programs('level_flat')
+    p2 = KinematicProgram(bm, load_gait('level_flat'), 1.0, 2 * p1.T)
     for k in range(-2, 5):
         np.testing.assert_allclose(p2.anchor_position(k), p1.anchor_position(k), atol=0.0)
     assert p2.speed == pytest.approx(p1.speed / 2)
@@ -580,27 +580,35 @@ def _drop(path: tuple):
 
 
 BAD_GAITS = [
-    ('t_bc_is_half_period', 'level', _set(('zmp', 't_bc'), 1.0), ['gaits.level.zmp.t_bc', '< 1']),
+    ('t_bc_is_half_period', 'level_flat', _set(('zmp', 't_bc'), 1.0),
+     ['gaits.level_flat.zmp.t_bc', '< 1']),
     ('t_bc_beyond', 'upstairs', _set(('zmp', 't_bc'), 1.3), ['gaits.upstairs.zmp.t_bc']),
-    ('t_ab_after_t_bc', 'level', _set(('zmp', 't_ab'), 0.8), ['gaits.level.zmp.t_bc', 't_ab']),
+    ('t_ab_after_t_bc', 'level_flat', _set(('zmp', 't_ab'), 0.8),
+     ['gaits.level_flat.zmp.t_bc', 't_ab']),
     ('t_ab_equals_t_bc', 'downstairs', _set(('zmp', 't_ab'), 0.75),
      ['gaits.downstairs.zmp.t_bc', 't_ab']),
-    ('double_support_too_long', 'level', _set(('double_support',), 0.38),
-     ['gaits.level.double_support', 'heel phase']),
-    ('missing_step_length', 'level', _drop(('step_length',)),
-     ['gaits.level.step_length', 'missing']),
+    ('double_support_too_long', 'level_flat', _set(('double_support',), 0.38),
+     ['gaits.level_flat.double_support', 'heel phase']),
+    ('missing_step_length', 'level_flat', _drop(('step_length',)),
+     ['gaits.level_flat.step_length', 'missing']),
     ('missing_zmp_toe', 'upstairs', _drop(('zmp', 'toe')), ['gaits.upstairs.zmp.toe', 'missing']),
-    ('missing_zmp', 'level', _drop(('zmp',)), ['gaits.level.zmp', 'missing']),
-    ('string_period', 'level', _set(('period',), 'fast'), ['gaits.level.period', 'number']),
-    ('string_heel', 'level', _set(('zmp', 'heel'), '-0.06'), ['gaits.level.zmp.heel', 'number']),
-    ('string_pelvis_bob', 'level', _set(('pelvis_bob',), 'high'),
-     ['gaits.level.pelvis_bob', 'number']),
-    ('heel_equals_centre', 'level', _set(('zmp', 'heel'), 0.0), ['gaits.level.zmp', 'heel']),
-    ('heel_ahead_of_centre', 'level', _set(('zmp', 'heel'), 0.05), ['gaits.level.zmp', 'heel']),
-    ('toe_behind_centre', 'level', _set(('zmp', 'toe'), -0.01), ['gaits.level.zmp', 'toe']),
-    ('blend_overlap', 'level', _set(('zmp', 'blend'), 0.4), ['gaits.level.zmp.blend']),
-    ('negative_step', 'level', _set(('step_length',), -0.5), ['gaits.level.step_length']),
-    ('float_refine', 'level', _set(('refine',), 2.5), ['gaits.level.refine', 'integer']),
+    ('missing_zmp', 'level_flat', _drop(('zmp',)), ['gaits.level_flat.zmp', 'missing']),
+    ('string_period', 'level_flat', _set(('period',), 'fast'),
+     ['gaits.level_flat.period', 'number']),
+    ('string_heel', 'level_flat', _set(('zmp', 'heel'), '-0.06'),
+     ['gaits.level_flat.zmp.heel', 'number']),
+    ('string_pelvis_bob', 'level_flat', _set(('pelvis_bob',), 'high'),
+     ['gaits.level_flat.pelvis_bob', 'number']),
+    ('heel_equals_centre', 'level_flat', _set(('zmp', 'heel'), 0.0),
+     ['gaits.level_flat.zmp', 'heel']),
+    ('heel_ahead_of_centre', 'level_flat', _set(('zmp', 'heel'), 0.05),
+     ['gaits.level_flat.zmp', 'heel']),
+    ('toe_behind_centre', 'level_flat', _set(('zmp', 'toe'), -0.01),
+     ['gaits.level_flat.zmp', 'toe']),
+    ('blend_overlap', 'level_flat', _set(('zmp', 'blend'), 0.4), ['gaits.level_flat.zmp.blend']),
+    ('negative_step', 'level_flat', _set(('step_length',), -0.5),
+     ['gaits.level_flat.step_length']),
+    ('float_refine', 'level_flat', _set(('refine',), 2.5), ['gaits.level_flat.refine', 'integer']),
 ]
 
 
@@ -622,7 +630,7 @@ def _write_variant(data: dict, kind: str, edit, path: Path) -> str:
 
 def test_unmodified_gait_file_round_trips(gait_yaml, tmp_path):
     """Check that the dumped default file loads to the same specs (the variants' baseline)."""
-    path = _write_variant(gait_yaml, 'level', lambda g: None, tmp_path / 'gait.yaml')
+    path = _write_variant(gait_yaml, 'level_flat', lambda g: None, tmp_path / 'gait.yaml')
     for kind in GAIT_KINDS:
         assert load_gait(kind, path) == load_gait(kind)
 
@@ -653,9 +661,9 @@ def test_unknown_gait_kind_and_missing_gait_fail_at_load(gait_yaml, tmp_path):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(ConfigError, match='gaits.downstairs: missing key'):
         load_gait('downstairs', str(path))
-    load_gait('level', str(path))
+    load_gait('level_flat', str(path))
     with pytest.raises(ConfigError, match='cannot read'):
-        load_gait('level', str(tmp_path / 'absent.yaml'))
+        load_gait('level_flat', str(tmp_path / 'absent.yaml'))
 
 
 # ------------------------------------------------------------------------ 5. lipm_periodic
@@ -693,7 +701,7 @@ def test_lipm_periodic_matches_the_analytic_periodic_solution():
 
 def test_lipm_periodic_solves_the_pendulum_for_the_gait_zmp_law(programs):
     """Check residual and the half-step shift for the real ZMP law (checked by integration)."""
-    prog = programs('level')
+    prog = programs('level_flat')
     n = 2048
     t = np.arange(n) * prog.half / n
     p = prog.zmp_law(t)[:, 0]
@@ -757,13 +765,19 @@ def test_leg_ik_round_trip_by_forward_kinematics(bm):
 
 
 # ----------------------------------------------------------- the synthesis behind the program
-@pytest.mark.parametrize('key', ['level', 'upstairs', 'downstairs'])
-def test_multibody_refinement_reduces_the_zmp_error(programs, key):
+def test_multibody_refinement_reduces_the_zmp_error(programs):
     """Check that each refinement iteration does not increase the RMS sagittal ZMP error."""
-    prog = programs(key)
+    prog = programs('level_flat')
     h = np.array(prog.refine_history)
     assert 1 <= len(h) <= prog.spec.refine + 1    # it stops early rather than diverge
     assert np.all(np.diff(h) <= 1e-6), f'RMS ZMP error per iteration: {np.round(h, 4)} m'
+
+
+@pytest.mark.parametrize('key', ['upstairs', 'downstairs'])
+def test_stairs_have_no_dynamic_replanning(programs, key):
+    """The stair gaits' legs follow their kinematic rule: no multibody refinement."""
+    prog = programs(key)
+    assert prog.spec.refine == 0 and prog.refine_history == []
 
 
 def test_unrefined_plan_is_the_inverted_pendulum_solution(bm, zd):
@@ -773,7 +787,7 @@ def test_unrefined_plan_is_the_inverted_pendulum_solution(bm, zd):
     pendulum keeps the ZMP law, corrected for the pelvis-to-CoM offset.  So with psi = theta =
     0 the placed biped's CoM x must equal the periodic solution of x'' = w^2 (x - p).
     """
-    prog = KinematicProgram(bm, dataclasses.replace(load_gait('level'), refine=0))
+    prog = KinematicProgram(bm, dataclasses.replace(load_gait('level_flat'), refine=0))
     n = 128
     t = np.arange(n) * prog.half / n
     x, _, _ = lipm_periodic(prog.zmp_law(t)[:, 0], prog.half, prog.step, prog.omega)

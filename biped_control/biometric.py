@@ -1,0 +1,806 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The kinematic algorithm from biometric data: level walking on rolling feet (Figs. 4-6, eq. 46).
+
+Vukobratovic & Stepanenko, Mathematical Biosciences 15 (1972): "for leg movement a 'real' gait
+algorithm is adopted ... synthesized from data acquired from biometrical investigations"
+(Fig. 4); "the supporting foot transfers from heel to toes" (Fig. 5) with the moment point
+translated by +l1 (heel contact) and -l2 (toe contact) (Fig. 6); the family of gaits is
+beta_d(t) = S beta°_d(t / T) (eq. 46).  This module builds that algorithm for level walking:
+
+1. **The base gait beta°_d** is Winter's adult (biped_control/data, Appendix A subject: stride
+   0.987 s, stance 59.4 %): the thigh and shank angles to the vertical and the foot's angle to
+   the ground, as smooth periodic series of ``data_harmonics`` harmonics.  The model's pelvis is
+   level, so its hip angle is the thigh's angle to the vertical; Winter's hip angle is measured
+   against a trunk line (hip to rib-cage markers) that swings +-10 deg with the stride (std
+   5.9 deg).  A level-pelvis mechanism cannot have both; ``hip_weight`` w sets the thigh angle
+   to ``thigh - w (thigh - hip_Winter)`` (0: the data's thigh, 1: the data's hip), so the hip
+   and the ankle share the discrepancy (docs/gait.md).
+2. **Eq. 46 literally:** every external leg angle (thigh, shank, foot) is multiplied by S and
+   time runs as t / T; the knee (their difference) scales with them.
+3. **The rolling foot (Figs. 5, 6):** the stance foot of the program rolls on its heel pad A from
+   heel strike to foot flat (phase a), stands flat until heel off (phase b) and rolls on the line
+   of its pads B-C until toe off (phase c); the pads are those of config/biped.yaml (the
+   transducers of Fig. 9 sit where the foot's load passes), and each pad rolls without slipping
+   as in the MuJoCo model.  The foot's pitch follows the data outside phase b and is exactly
+   zero in it (C3 blends of width ``flat_blend``).
+4. **The pelvis** is the level hip-centre path with which the stance leg, standing on that
+   rolling foot, best reproduces the data (least squares over the stance of both legs, the
+   path periodic with one step per half period, ``pelvis_harmonics`` harmonics); the step
+   length follows.  No dynamics enters: the upper body's compensating motion is computed
+   afterwards from the ZMP equations (biped_control.synergy).
+5. **The swing leg** follows the data, blended in joint space (septic Hermite) from the angles
+   of the stance fit at toe off to those at the next heel strike.
+
+The program (``legs_all``) is the Fourier series of the resulting joint angles over the period;
+the ZMP law of the half step (:class:`RollingZmpLaw`) puts the ZMP at the support point of each
+phase: from the rear foot's toe line to the front heel in double support (Fig. 2), at the heel
+contact in phase a, from heel through a centre point to the toe line in phase b (switching at
+t_ab and t_bc), at the toe contact in phase c.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .model import BipedModel
+from .params import ConfigError, get
+
+_DATA = Path(__file__).resolve().parent / 'data'
+WINTER_FILE = _DATA / 'winterA1_derived_sagittal_angles_2pct.csv'
+#: Winter's subject (the data file's source line): stride period, stance fraction.
+WINTER_PERIOD = 0.987
+WINTER_STANCE = 0.594
+#: Cycle fractions: the swing foot takes its own pitch over SWING_IN after toe off and gives it
+#: back from SWING_OUT to heel strike.
+SWING_IN = 0.2
+#: Cycle fraction either side of a heel strike over which the support exchange is made exact.
+CLOSURE_TAPER = 0.09
+#: The joint accelerations of the program are kept below this multiple of Winter's peaks.
+ACC_BOUND = 1.5
+SWING_OUT = 0.84
+
+
+@dataclass(frozen=True)
+class BiometricSpec:
+    """Parameters of the biometric kinematic algorithm (gait.yaml: gaits.level.biometric)."""
+
+    hip_weight: float       #: w: thigh = thigh_W - w (thigh_W - hip_W)
+    foot_flat: float        #: cycle fraction: the foot becomes flat (end of phase a)
+    heel_off: float         #: cycle fraction: the heel rises (start of phase c)
+    flat_blend: float       #: cycle fraction: width of the blends of the foot pitch to flat
+    centre_hold: float      #: share of phase b in which the ZMP rests at the centre point
+    centre: float | None    #: m ahead of N of the phase-b centre point; None: chosen (docs)
+    correction_harmonics: int   #: harmonics of the joint-space corrections of the closure
+    closure_weight: float       #: weight (1/m) of the double-support closure in the fit
+    acc_weight: float           #: weight of the corrections' accelerations (per Winter's peak)
+    pelvis_accel: float         #: g, the pelvis accelerations measured against this ...
+    pelvis_weight: float        #: ... with this weight
+    data_harmonics: int
+
+
+def parse_biometric(d: Mapping, path: str) -> BiometricSpec:
+    """Validate the ``biometric`` section of a gait; errors name the key."""
+    c = d.get('centre', 'auto')
+    spec = BiometricSpec(
+        hip_weight=get(d, 'hip_weight', path, lo=0.0, hi=1.0),
+        foot_flat=get(d, 'foot_flat', path, lo=0.0, lo_open=True, hi=0.5),
+        heel_off=get(d, 'heel_off', path, lo=0.0, lo_open=True, hi=0.5),
+        flat_blend=get(d, 'flat_blend', path, lo=0.0, lo_open=True, hi=0.1),
+        centre_hold=get(d, 'centre_hold', path, lo=0.0, hi=0.9),
+        centre=None if c == 'auto' else get(d, 'centre', path, lo=-0.3, hi=0.3),
+        correction_harmonics=get(d, 'correction_harmonics', path, 'int', lo=1, hi=30),
+        closure_weight=get(d, 'closure_weight', path, lo=1.0, hi=1e6),
+        acc_weight=get(d, 'acc_weight', path, lo=0.0, hi=10.0),
+        pelvis_accel=get(d, 'pelvis_accel', path, lo=0.01, lo_open=True, hi=2.0),
+        pelvis_weight=get(d, 'pelvis_weight', path, lo=0.0, hi=100.0),
+        data_harmonics=get(d, 'data_harmonics', path, 'int', lo=4, hi=24),
+        )
+    if not spec.foot_flat < spec.heel_off:
+        raise ConfigError(f'{path}.heel_off: must be later than foot_flat ({spec.foot_flat})')
+    return spec
+
+
+def smoothstep(x):
+    """Return the C3 septic step 35x^4 - 84x^5 + 70x^6 - 20x^7 on [0, 1] (clipped outside)."""
+    x = np.clip(x, 0.0, 1.0)
+    return x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3)
+
+
+def smoothstep_d(x, nu: int):
+    """Return the nu-th derivative (nu = 0, 1, 2) of :func:`smoothstep` at x (0 outside)."""
+    inside = (x > 0.0) & (x < 1.0)
+    x = np.clip(x, 0.0, 1.0)
+    if nu == 0:
+        return smoothstep(x)
+    if nu == 1:
+        return np.where(inside, 140.0 * x ** 3 * (1.0 - x) ** 3, 0.0)
+    return np.where(inside, 420.0 * x ** 2 * (1.0 - x) ** 2 * (1.0 - 2.0 * x), 0.0)
+
+
+class Periodic:
+    """A real Fourier series over one period [0, 1) of the cycle fraction u."""
+
+    def __init__(self, samples: np.ndarray, harmonics: int):
+        """Fit ``harmonics`` harmonics to uniform samples over [0, 1) (exact for band-limited)."""
+        x = np.asarray(samples, dtype=float)
+        n = len(x)
+        c = np.fft.rfft(x, axis=0) / n
+        self.c = c[:harmonics + 1].copy()
+        self.c[1:] *= 2.0
+        self.k = 2 * np.pi * np.arange(harmonics + 1)
+
+    def __call__(self, u, nu: int = 0) -> np.ndarray:
+        """Return the series or its nu-th derivative (with respect to u) at u."""
+        uu = np.asarray(u, dtype=float)
+        e = np.exp(1j * np.multiply.outer(uu, self.k))
+        return np.real(e @ (self.c * (1j * self.k) ** nu))
+
+
+def winter_curves(harmonics: int = 12) -> dict:
+    """Return Winter's level-walking curves as periodic series of the cycle fraction (radians).
+
+    ``thigh`` and ``shank``: angles to the vertical, positive when the distal end is ahead;
+    ``hip``, ``knee``: the data's joint angles; ``foot``: the angle of the ankle-to-MT5 marker
+    line above the horizontal (the foot's pitch up to a constant); ``ankle``: dorsiflexion
+    relative to heel strike.  The shank column of the file is positive with the knee ahead of
+    the ankle (its knee = thigh + shank), hence the sign change.
+    """
+    arr = np.genfromtxt(WINTER_FILE, delimiter=',', skip_header=2)[:-1]   # 0..98 %: one cycle
+    cols = {'hip': 1, 'knee': 2, 'ankle': 3, 'thigh': 5}
+    out = {k: Periodic(np.radians(arr[:, i]), harmonics) for k, i in cols.items()}
+    out['shank'] = Periodic(-np.radians(arr[:, 6]), harmonics)
+    foot = np.radians(90.0 - arr[:, 6] - arr[:, 4])
+    out['foot'] = Periodic(np.unwrap(foot), harmonics)
+    out['u'] = arr[:, 0] / 100.0
+    out['raw'] = {k: np.radians(arr[:, i]) for k, i in cols.items()}
+    return out
+
+
+def periodic_bspline_basis(u, count: int, degree: int = 5) -> np.ndarray:
+    """Return the (n, count) design matrix of periodic B-splines on uniform knots over [0, 1)."""
+    from scipy.interpolate import BSpline
+    k = degree
+    knots = (np.arange(count + 2 * k + 1) - k) / count
+    um = np.mod(np.asarray(u, dtype=float), 1.0)
+    D = BSpline.design_matrix(um, knots, k, extrapolate=False).toarray()
+    out = D[:, :count].copy()
+    out[:, :k] += D[:, count:count + k]
+    return out
+
+
+def _soft(x):
+    """Return G(x) = x - int_0^x smoothstep: G(0) = 0, G' = 1 - smoothstep, G = 1/2 for x >= 1."""
+    x = np.clip(x, 0.0, 1.0)
+    return x - (7 * x ** 5 - 14 * x ** 6 + 10 * x ** 7 - 2.5 * x ** 8)
+
+
+def hermite7(u0: float, u1: float, y0, y1, u) -> np.ndarray:
+    """Return the septic Hermite curve on [u0, u1] matching value and 3 derivatives at the ends.
+
+    ``y0``, ``y1``: sequences (value, d1, d2, d3) with respect to u (each of shape (m,)).
+    """
+    h = u1 - u0
+    x = (np.asarray(u, dtype=float) - u0) / h
+    # basis of degree 7 on [0, 1]: solve for coefficients matching the 8 conditions
+    y0 = [np.asarray(v, dtype=float) * h ** k for k, v in enumerate(y0)]
+    y1 = [np.asarray(v, dtype=float) * h ** k for k, v in enumerate(y1)]
+    M = np.zeros((8, 8))
+    for k in range(4):
+        for j in range(8):
+            if j >= k:
+                M[k, j] = math.factorial(j) / math.factorial(j - k) * (0.0 ** (j - k))
+                M[4 + k, j] = math.factorial(j) / math.factorial(j - k)
+    rhs = np.stack(y0 + y1)
+    coef = np.linalg.solve(M, rhs)                        # (8, m)
+    powers = np.stack([x ** j for j in range(8)], axis=-1)
+    return powers @ coef
+
+
+class RollingFoot:
+    """The program's foot pitch and the rolling contact of a stance foot (leg plane x, z)."""
+
+    def __init__(self, bm: BipedModel):
+        """Take the pad geometry (ankle frame) of the foot of ``bm``."""
+        fg = bm.foot
+        self.r = float(bm.params.transducers.radius)
+        self.heel = fg.pads[0][[0, 2]].copy()                  # pad A centre (x, z)
+        self.toe = 0.5 * (fg.pads[1] + fg.pads[2])[[0, 2]]     # centre of pads B, C
+        self.ankle_h = float(bm.params.ankle_height)
+        self.n_ahead = float(fg.nominal[0])
+
+    def ankle(self, rho: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+        """Return the ankle joint (x, z) when the foot, pitched toe down by rho, rolls on pivot.
+
+        The pad centre lies at (pivot_x + r rho, ankle_h + pivot_z): flat-foot position plus the
+        rolling displacement; the footprint's ankle joint (flat foot) is at (0, ankle_h).
+        """
+        c, s = np.cos(rho), np.sin(rho)
+        px, pz = pivot
+        cx = px + self.r * rho
+        cz = self.ankle_h + pz
+        return np.stack([cx - (px * c + pz * s), cz - (-px * s + pz * c)], axis=-1)
+
+
+class BiometricProgram:
+    """The prescribed leg synergy beta_d(t; S, T) of level walking from biometric data.
+
+    Same interface as :class:`biped_control.gait.KinematicProgram`.  Time t runs from the left
+    heel strike; half step k covers [k T/2, (k+1) T/2), its anchor (the front foot, which lands
+    at its start) is the left foot for even k.  Positions in the leg plane are relative to the
+    left footprint's ankle joint (flat foot) unless said otherwise.
+    """
+
+    def __init__(self, bm: BipedModel, spec, S: float = 1.0, T: float | None = None,
+                 samples: int = 2048, harmonics: int = 100):
+        """Build the program for step-length parameter ``S`` and period ``T`` (eq. 46)."""
+        if not (math.isfinite(S) and S > 0):
+            raise ValueError(f'S must be a positive number, got {S}')
+        self.bm, self.spec, self.S = bm, spec, float(S)
+        self.T = float(spec.period if T is None else T)
+        if not (math.isfinite(self.T) and self.T > 0):
+            raise ValueError(f'T must be a positive number, got {T}')
+        b = spec.biometric
+        self.bio = b
+        self.half = self.T / 2
+        self.rise = 0.0
+        p = bm.params
+        self.l1, self.l2 = p.thigh.length, p.shank.length
+        self.width = p.hip_width
+        self.ankle_h = p.ankle_height
+        self.foot = RollingFoot(bm)
+        self.n_ahead = self.foot.n_ahead
+        self.u_to = WINTER_STANCE
+        self.u_ds = WINTER_STANCE - 0.5
+        self.t_ds = self.u_ds * self.T
+        self.reference = winter_curves(b.data_harmonics)
+        self._cache = {}
+        n = samples + samples % 2
+        self._n = n
+        self.u = np.arange(n) / n
+        self._build_angles()
+        self._fit_pelvis()
+        self._build_joints()
+        q = self.q_left
+        c = np.fft.rfft(q, axis=0)[:harmonics + 1] / n
+        self._a0 = c[0].real
+        self._ab = np.concatenate([2 * c[1:].real, -2 * c[1:].imag], axis=0)
+        self._k = np.arange(1, harmonics + 1) * (2 * np.pi / self.T)
+        self.harmonics = harmonics
+        self.fit_error = float(np.max(np.abs(self._series(self.u * self.T)[0] - q)))
+        self.refine_history = []
+        self.zmp_law = RollingZmpLaw(self)
+
+    # ------------------------------------------------------------------ construction
+    def _build_angles(self):
+        """Fix the foot's flat reference: the data's mean foot angle over phase b."""
+        b = self.bio
+        fd = self.reference['foot'](self.u)
+        flat = (self.u >= b.foot_flat) & (self.u <= b.heel_off)
+        self._flat_ref = float(np.mean(fd[flat]))
+
+    def flat_window(self, u, nu: int = 0) -> np.ndarray:
+        """Return the C3 window (or its nu-th u-derivative): 1 on phase b, 0 away from it."""
+        b = self.bio
+        u = np.mod(np.asarray(u, dtype=float), 1.0)
+        d = b.flat_blend
+        rise = smoothstep_d((u - (b.foot_flat - d)) / d, nu) / d ** nu
+        fall = smoothstep_d((u - b.heel_off) / d, nu) / d ** nu
+        return rise - fall
+
+    def _fk_ankle(self, thigh, shank) -> np.ndarray:
+        """Return the ankle relative to the hip for thigh/shank angles to the vertical."""
+        return np.stack([self.l1 * np.sin(thigh) + self.l2 * np.sin(shank),
+                         -(self.l1 * np.cos(thigh) + self.l2 * np.cos(shank))], axis=-1)
+
+    def _data_at(self, u) -> tuple:
+        """Return the program's data angles (thigh, shank, knee, foot pitch) at any real u.
+
+        The foot pitch is the data's foot angle made exactly flat in phase b: from the data's
+        angle the value at a softly clamped time u_c is subtracted (u_c = u inside phase b,
+        saturating smoothly within ``flat_blend`` outside it), so the pitch is C3, zero on
+        phase b and the data's shape in phases a and c; the two constant offsets this leaves
+        in the swing are joined by a C3 step around mid-swing.
+        """
+        ref, b, S = self.reference, self.bio, self.S
+        u = np.asarray(u, dtype=float)
+        th = ref['thigh'](u)
+        th = S * (th - b.hip_weight * (th - ref['hip'](u)))
+        kn = S * ref['knee'](u)
+        fd = ref['foot']
+        d = b.flat_blend
+        um = np.mod(u, 1.0)
+        ff, ho = b.foot_flat, b.heel_off
+        mid_swing = 0.5 * (ho + 1.0 + ff)              # opposite phase b, in [ho, 1 + ff)
+        x = np.where(um < ff, um + 1.0, um)            # measured from phase b forward
+        uc = np.clip(x, ff, ho)
+        after = x > ho
+        before = x > mid_swing                          # approaching the next foot flat
+        xa = np.clip((x - ho) / d, 0.0, 1.0)
+        xb = np.clip((ff + 1.0 - x) / d, 0.0, 1.0)
+        uc = np.where(after & ~before, ho + d * _soft(xa), uc)
+        uc = np.where(before, ff + 1.0 - d * _soft(xb), uc)
+        off_a = fd(np.full(1, ho + 0.5 * d))[0]
+        off_b = fd(np.full(1, ff - 0.5 * d))[0]
+        off = fd(uc)
+        # the two saturated offsets are joined early in the swing (width 0.2 of the cycle)
+        w = smoothstep((x - (WINTER_STANCE + 0.02)) / 0.2)
+        far = (x > ho + d) & (x < ff + 1.0 - d)
+        off = np.where(far, off_a + (off_b - off_a) * w, off)
+        rho = -S * (fd(u) - off)
+        return th, th - kn, kn, rho
+
+    def _pelvis_of_left(self, u) -> np.ndarray:
+        """Return P_L(u): the pelvis with which the left stance leg has the data's angles.
+
+        The leg stands on its rolling foot in its footprint (continued around its stance).
+        """
+        th, sh, _, rho = self._data_at(u)
+        return self._stance_ankle(u, rho) - self._fk_ankle(th, sh)
+
+    def _stance_ankle(self, u, rho) -> np.ndarray:
+        """Return the stance ankle (x, z) at u on the rolling foot (heel pivot before mid-flat)."""
+        u = np.asarray(u, dtype=float)
+        heel = u < 0.5 * (self.bio.foot_flat + self.bio.heel_off)
+        out = np.empty(u.shape + (2,))
+        out[heel] = self.foot.ankle(rho[heel], self.foot.heel)
+        out[~heel] = self.foot.ankle(rho[~heel], self.foot.toe)
+        return out
+
+    def _corrections(self, params: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Return the joint-space corrections (thigh, knee, foot pitch) (n, 3) at u.
+
+        Thigh and knee: periodic quintic B-splines (``correction_harmonics`` of them, local
+        control: the closure needs corrections around the double support); foot pitch: two
+        shapes of extra heel rise in the toe phase (zero with three derivatives at heel off,
+        faded out in the early swing), so that phase b stays exactly flat.
+        """
+        K = self.bio.correction_harmonics
+        u = np.asarray(u, dtype=float)
+        _, Bm, bumps, w = self._grid(u)
+        out = np.zeros((len(u), 3))
+        out[:, 0] = Bm @ params[1:1 + K]
+        out[:, 1] = Bm @ params[1 + K:1 + 2 * K]
+        # in the swing the foot's pitch is free: it takes the knee-thigh correction, so that
+        # the ankle keeps the data's angle there (w faded in after toe off and out before heel
+        # strike, where the foot meets the ground)
+        bump = bumps @ params[1 + 2 * K:3 + 2 * K]
+        out[:, 2] = (1.0 - w) * bump + w * (out[:, 1] - out[:, 0])
+        return out
+
+    def _grid(self, u: np.ndarray) -> tuple:
+        """Return (data angles, B-spline matrix, toe-bump shapes, swing weight) at u (cached)."""
+        key = u.tobytes()
+        hit = self._cache.get(key)
+        if hit is None:
+            um = np.mod(u, 1.0)
+            w = smoothstep((um - self.u_to) / SWING_IN) \
+                * (1.0 - smoothstep((um - SWING_OUT) / (1.0 - SWING_OUT)))
+            hit = (self._data_at(u), periodic_bspline_basis(u, self.bio.correction_harmonics),
+                   self._toe_bumps(u), w)
+            if len(self._cache) < 64:
+                self._cache[key] = hit
+        return hit
+
+    def _toe_bumps(self, u) -> np.ndarray:
+        """Return the shapes (n, 2) of the extra toe-phase heel rise the fit may add."""
+        um = np.mod(np.asarray(u, dtype=float), 1.0)
+        a, b = self.bio.heel_off, self.u_to
+        m = 0.5 * (a + b)
+        # faded out where the swing weight w is 1 (the foot pitch is the swing's there)
+        w0 = self.u_to + SWING_IN
+        fade = 1.0 - smoothstep((um - w0) / (SWING_OUT - w0))
+        x1 = smoothstep((um - a) / (b - a))
+        x2 = smoothstep((um - m) / (b - m))
+        return np.stack([x1 * fade, x2 * fade], axis=-1)
+
+    def _angles(self, params: np.ndarray, u: np.ndarray) -> tuple:
+        """Return the program's (thigh, shank, knee, foot pitch) of the left leg at u."""
+        u = np.asarray(u, dtype=float)
+        th, _, kn, rho = self._grid(u)[0]
+        c = self._corrections(params, u)
+        th = th + c[:, 0]
+        kn = kn + c[:, 1]
+        return th, th - kn, kn, rho + c[:, 2]
+
+    def _stance_pelvis(self, params: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Return the pelvis given by the left leg standing in its footprint at phase v."""
+        th, sh, _, rho = self._angles(params, v)
+        return self._stance_ankle(v, rho) - self._fk_ankle(th, sh)
+
+    def _fit_pelvis(self):
+        """Least-squares joint-space corrections that close the gait on rolling feet.
+
+        The left leg stands for u in [0, u_to] and gives the pelvis there (its stance chain);
+        in the double support [0, u_ds] the right leg, rolling on its toe pads half a period
+        later in its footprint L behind, must give the same pelvis.  The data do not close
+        exactly on a rigid foot with these segment lengths, so the thigh and knee receive
+        smooth periodic corrections (and the toe phase some extra heel rise) chosen by least
+        squares: the closure of the double support (weight ``closure_weight`` per metre), the
+        size of the corrections, their accelerations, the knee's range.  The step length L is
+        one of the unknowns.
+        """
+        b = self.bio
+        K = b.correction_harmonics
+        m = 600
+        ds = np.linspace(0.0, self.u_ds, 60)
+        uu = np.arange(m) / m
+        S = self.S
+        ref = self.reference
+        peak = np.array([np.max(np.abs(ref[k](uu, 2))) for k in ('hip', 'knee', 'ankle')])
+        d_uu = self._data_at(uu)
+        kn_data = d_uu[2]
+        q_data = np.stack([d_uu[0], d_uu[2], d_uu[2] - d_uu[0] - d_uu[3]], axis=1)
+        acc_data = (np.roll(q_data, -1, axis=0) - 2 * q_data + np.roll(q_data, 1, axis=0)) * m * m
+        uh = np.linspace(-0.02, 0.52, 270)             # the stance chain's half step, and a bit
+        duh = uh[1] - uh[0]
+
+        def closure(params):
+            L = params[0]
+            PL = self._stance_pelvis(params, ds)
+            PR = self._stance_pelvis(params, ds + 0.5) - np.array([L, 0.0])
+            return PL - PR
+
+        def residual(params):
+            r = [b.closure_weight * closure(params).ravel()]
+            c = self._corrections(params, uu)
+            r.append(c[:, :2].ravel())
+            r.append(c[:, 1] - c[:, 0] - c[:, 2])          # the ankle's deviation
+            r.append(0.3 * params[1 + 2 * K:3 + 2 * K])
+            cc = np.stack([c[:, 0], c[:, 1], c[:, 1] - c[:, 0] - c[:, 2]], axis=1)
+            acc = (np.roll(cc, -1, axis=0) - 2 * cc + np.roll(cc, 1, axis=0)) * m * m
+            r.append(b.acc_weight * (acc / (S * peak)).ravel())
+            tot = np.abs(acc + acc_data) / (S * peak)          # the program's accelerations
+            r.append(10.0 * np.maximum(0.0, tot - 0.95 * ACC_BOUND).ravel())
+            r.append(1e3 * np.maximum(0.0, math.radians(0.5) - (kn_data + c[:, 1])))
+            P = self._stance_pelvis(params, uh)
+            # at the base gait's period: the fit is the same for every T (eq. 46: t / T only)
+            Pdd = np.diff(P, 2, axis=0) / (duh * self.spec.period) ** 2
+            r.append(b.pelvis_weight * (Pdd / (9.81 * b.pelvis_accel)).ravel())
+            return np.concatenate(r)
+
+        p0 = np.zeros(3 + 2 * K)
+        P0 = self._stance_pelvis(p0, np.array([0.0, 0.5]))
+        p0[0] = float(P0[1, 0] - P0[0, 0])
+        sol = least_squares(residual, p0, method='lm', xtol=1e-14, ftol=1e-14, max_nfev=20000)
+        self._params = sol.x
+        self.step = float(sol.x[0])
+        cl = closure(sol.x)
+        self.closure_error = float(np.max(np.hypot(cl[:, 0], cl[:, 1])))
+        c = self._corrections(sol.x, uu)
+        self.correction_max_deg = [float(np.degrees(np.max(np.abs(c[:, k])))) for k in range(3)]
+        self.fit_evaluations = int(sol.nfev)
+
+    def _build_joints(self):
+        """Sample the corrected angles and make the support exchange exact.
+
+        The fit closes the double support only to a fraction of a millimetre: far too coarse
+        for accelerations, and the ZMP equations change their anchor at each heel strike, so
+        there the pelvis given by the old anchor's chain and by the new one's must agree with
+        their derivatives.  Around the exchange at u = 1/2 (the left leg the old anchor, the
+        right one landing) the left leg is therefore put by inverse kinematics onto the pelvis
+        P_L + sigma (P_R - P_L), sigma a C3 bump over ``CLOSURE_TAPER`` either side that is 1
+        at the exchange: before it the left chain carries the pelvis (and the landing foot
+        meets its footprint exactly), after it the rear foot's remaining gap, (1 - sigma) times
+        the fit's closure error, is what the summary reports.  The right leg repeats the left
+        half a period later, so the exchange at u = 0 is the same.
+        """
+        u = self.u
+        p = self._params
+        th, sh, kn, rho = self._angles(p, u)
+        n = self._n
+        h = n // 2
+        w = CLOSURE_TAPER
+        win = (u >= 0.5 - w) & (u <= 0.5 + w)
+        uw = u[win]
+        PL = self._stance_pelvis_from(th[win], sh[win], rho[win], uw)
+        PR = self._stance_pelvis(p, uw - 0.5) + np.array([self.step, 0.0])
+        x = (uw - (0.5 - w)) / w
+        sig = np.where(uw < 0.5, smoothstep(x), 1.0 - smoothstep(x - 1.0))
+        Pt = PL + sig[:, None] * (PR - PL)
+        d = self._stance_ankle(uw, rho[win]) - Pt
+        th_new, kn_new = _ik(d[:, 0], -d[:, 1], self.l1, self.l2)
+        self.closure_fix_deg = float(np.degrees(max(np.max(np.abs(th_new - th[win])),
+                                                    np.max(np.abs(kn_new - kn[win])))))
+        th[win], kn[win] = th_new, kn_new
+        P = np.empty((n, 2))
+        P[:h] = self._stance_pelvis_from(th[:h], th[:h] - kn[:h], rho[:h], u[:h])
+        P[h:] = P[:h] + np.array([self.step, 0.0])
+        self.pelvis_path = P
+        # the rear foot's gap in the double support after the exchange
+        ds = (u >= 0.5) & (u <= self.u_to)
+        Pf = self._stance_pelvis(p, u[ds] - 0.5) + np.array([self.step, 0.0])
+        Pr = self._stance_pelvis_from(th[ds], th[ds] - kn[ds], rho[ds], u[ds])
+        self.closure_error = float(np.max(np.hypot(*(Pf - Pr).T)))
+        self.rho = rho
+        self.rho_data = self._data_at(u)[3]
+        self.beta_thigh, self.beta_knee = self._data_at(u)[0], self._data_at(u)[2]
+        self.q_left = np.stack([th, kn, kn - th - rho], axis=1)
+
+    def _stance_pelvis_from(self, th, sh, rho, v) -> np.ndarray:
+        """Return the pelvis of a left leg with these angles standing in its footprint at v."""
+        return self._stance_ankle(v, rho) - self._fk_ankle(th, sh)
+
+    def _pelvis_eval(self, params, u):
+        """Return the pelvis (x, z) at u by periodic interpolation of the path (drift 2L)."""
+        u = np.asarray(u, dtype=float)
+        k = np.floor(u)
+        f = u - k
+        P = self.pelvis_path
+        g = np.append(self.u, 1.0)
+        x = np.interp(f, g, np.append(P[:, 0], P[0, 0] + 2 * self.step)) + 2 * self.step * k
+        z = np.interp(f, g, np.append(P[:, 1], P[0, 1]))
+        return np.stack([x, z], axis=-1)
+
+    # ------------------------------------------------------------------ evaluation
+    def _series(self, t) -> tuple:
+        """Return the left leg's (hip, knee, ankle) and two derivatives at times t."""
+        tt = np.asarray(t, dtype=float)
+        ph = np.multiply.outer(tt, self._k)
+        cs, sn = np.cos(ph), np.sin(ph)
+        K = len(self._k)
+        a, b = self._ab[:K], self._ab[K:]
+        k = self._k
+        q = self._a0 + cs @ a + sn @ b
+        dq = sn @ (-k[:, None] * a) + cs @ (k[:, None] * b)
+        ddq = -(cs @ (k[:, None] ** 2 * a) + sn @ (k[:, None] ** 2 * b))
+        return q, dq, ddq
+
+    def legs_all(self, t) -> tuple:
+        """Return the six program joints (PROGRAM_JOINTS order) and their two derivatives at t."""
+        tt = np.asarray(t, dtype=float)
+        both = np.stack([tt, tt + self.half], axis=-1)
+        q, dq, ddq = self._series(both)
+        out = []
+        for x in (q, dq, ddq):
+            x = x[..., ::-1]
+            out.append(x.reshape(*x.shape[:-2], 6))
+        return tuple(out)
+
+    def legs(self, t, nu: int = 0) -> np.ndarray:
+        """Return the six program joints or their nu-th derivative at t."""
+        return self.legs_all(t)[nu]
+
+    def foot_pitch(self, t, nu: int = 0) -> np.ndarray:
+        """Return the left foot's planned pitch (toe down > 0) or its nu-th time derivative."""
+        if not hasattr(self, '_rho_series'):
+            self._rho_series = Periodic(self.rho, 200)
+        u = np.asarray(t, dtype=float) / self.T
+        return self._rho_series(u, nu) / self.T ** nu
+
+    def phase(self, tau: float) -> str:
+        """Return the anchor foot's contact phase at local time tau of a half step."""
+        u = tau / self.T
+        b = self.bio
+        if u < b.foot_flat:
+            return 'heel'
+        if u <= b.heel_off:
+            return 'sole'
+        return 'toe'
+
+    def other_phase(self, tau: float) -> str:
+        """Return the other foot's contact phase ('toe' in double support, else 'swing')."""
+        return 'toe' if tau < self.t_ds else 'swing'
+
+    def phase_breaks(self) -> list:
+        """Return the times in (0, T/2) where the contact phase or the ZMP law switches."""
+        b = self.bio
+        law = self.zmp_law
+        pts = [self.t_ds, b.foot_flat * self.T, b.heel_off * self.T] + law.switch_edges()
+        return sorted({float(x) for x in pts if 0 < x < self.half})
+
+    def anchor(self, t: float) -> tuple:
+        """Return (half-step index k, anchor side, anchor sole position, local time) at t."""
+        k = int(math.floor(t / self.half + 1e-12))
+        return k, ('l' if k % 2 == 0 else 'r'), self.anchor_position(k), t - k * self.half
+
+    def anchor_position(self, k: int) -> np.ndarray:
+        """Return the world position of the footprint point N of half step k's anchor foot."""
+        y = self.width / 2 if k % 2 == 0 else -self.width / 2
+        return np.array([k * self.step, y, 0.0])
+
+    def zmp(self, t) -> np.ndarray:
+        """Return the prescribed ZMP in world coordinates at time(s) t (n, 3)."""
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.floor(tt / self.half + 1e-12).astype(int)
+        out = np.empty((len(tt), 3))
+        for i, (kk, t1) in enumerate(zip(k, tt)):
+            p = np.array(self.zmp_law.point(t1 - kk * self.half))
+            if kk % 2:
+                p[1] = -p[1]
+            out[i] = self.anchor_position(int(kk)) + p
+        return out
+
+    def zmp_half(self, tau, side: str = 'l') -> np.ndarray:
+        """Return the ZMP relative to the anchor's sole point at local time tau of a half step."""
+        p = self.zmp_law(tau)
+        if side == 'r':
+            p = p * np.array([1.0, -1.0, 1.0])
+        return p
+
+    def pelvis(self, t) -> np.ndarray:
+        """Return the planned hip-centre (x, z) at times t (world x: footprint N frame)."""
+        u = np.atleast_1d(np.asarray(t, dtype=float)) / self.T
+        return self._pelvis_eval(None, u) - np.array([self.n_ahead, 0.0])
+
+    @property
+    def hip_height(self) -> float:
+        """Mean height of the hip centre above the ground."""
+        return float(np.mean(self.pelvis_path[:, 1]))
+
+    @property
+    def pelvis_bob(self) -> float:
+        """Half the vertical excursion of the hip centre."""
+        return 0.5 * float(np.ptp(self.pelvis_path[:, 1]))
+
+    com_height = hip_height
+
+    @property
+    def speed(self) -> float:
+        """Mean walking speed, m/s."""
+        return self.step / self.half
+
+
+def _ik(dx: np.ndarray, dz: np.ndarray, l1: float, l2: float) -> tuple:
+    """Return (thigh angle to the vertical, knee flexion) for the ankle at (dx ahead, dz below)."""
+    d2 = dx * dx + dz * dz
+    d = np.sqrt(d2)
+    c_knee = np.clip((l1 * l1 + l2 * l2 - d2) / (2 * l1 * l2), -1.0, 1.0)
+    knee = np.pi - np.arccos(c_knee)
+    gamma = np.arctan2(dx, dz)
+    delta = np.arccos(np.clip((l1 * l1 + d2 - l2 * l2) / (2 * l1 * d), -1.0, 1.0))
+    return gamma + delta, knee
+
+
+class RollingZmpLaw:
+    """The prescribed ZMP over one half step on rolling feet (Figs. 2, 5, 6).
+
+    Frame: origin at the footprint point N of the anchor (front) foot, which lands at tau = 0;
+    the rear foot's footprint is at (-L, -w).  With A the ground point under the heel pad,
+    C the one under the toe pads (both rolling with the foot's pitch rho):
+
+    * double support [0, t_ds]: from the rear foot's C to the front foot's A (share sigma, a C3
+      step; Fig. 2, "an even more natural gait");
+    * phase a [t_ds, t_ff]: at A (the heel contact, coordinate origin moved by +l1 = d1);
+    * phase b [t_ff, t_ho]: from A to the centre point (switch around t_ab), resting there,
+      then to C (switch around t_bc) -- the jumps of Fig. 5 made C3 steps filling phase b;
+    * phase c [t_ho, T/2]: at C (the toe contact, origin moved by -l2 = d2).
+
+    Laterally the ZMP lies on the footprints' centre lines.  The centre point is chosen, when
+    ``centre: auto``, so that the law's mean over the half step equals the mean of the ZMP that
+    the legs' own motion gives with the upper body still (psi = theta = 0): the trunk then
+    compensates only the fluctuation and leans about zero on average.
+    """
+
+    def __init__(self, prog: BiometricProgram):
+        """Set up the law of ``prog``; choose the centre point when configured 'auto'."""
+        self.prog = prog
+        b = prog.bio
+        T = prog.T
+        self.half = prog.half
+        self.t_ds = prog.t_ds
+        self.t_ff, self.t_ho = b.foot_flat * T, b.heel_off * T
+        f = prog.foot
+        self.xa = f.heel[0] - f.n_ahead            # heel pad, flat, relative to N
+        self.xc = f.toe[0] - f.n_ahead              # toe pads, flat, relative to N
+        self.r = f.r
+        span = self.t_ho - self.t_ff
+        w = 0.5 * (1.0 - b.centre_hold) * span
+        self.sw1 = (self.t_ff, self.t_ff + w)
+        self.sw2 = (self.t_ho - w, self.t_ho)
+        self.t_ab = 0.5 * sum(self.sw1)
+        self.t_bc = 0.5 * sum(self.sw2)
+        self.step, self.width = prog.step, prog.width
+        self.centre = 0.5 * (self.xa + self.xc) if b.centre is None else b.centre
+        if b.centre is None:
+            self.centre = self._choose_centre()
+
+    def switch_edges(self) -> list:
+        """Return the start and end times of the two phase-b switches."""
+        return [*self.sw1, *self.sw2]
+
+    def _sigma(self, tau: float) -> float:
+        return float(smoothstep(tau / self.t_ds)) if self.t_ds > 0 else 1.0
+
+    def anchor_share(self, tau: float) -> float:
+        """Return the share of the ground reaction on the anchor foot at local time tau."""
+        return self._sigma(tau) if tau < self.t_ds else 1.0
+
+    def _point(self, tau: float, centre: float) -> tuple:
+        prog = self.prog
+        if tau < self.t_ds:
+            rho_f = float(prog.foot_pitch(tau))
+            rho_r = float(prog.foot_pitch(tau + prog.half))
+            s = self._sigma(tau)
+            xf, yf = self.xa + self.r * rho_f, 0.0
+            xr, yr = self.xc + self.r * rho_r - self.step, -self.width
+            return (xr + s * (xf - xr), yr + s * (yf - yr), 0.0)
+        if tau < self.t_ff:
+            return (self.xa + self.r * float(prog.foot_pitch(tau)), 0.0, 0.0)
+        if tau <= self.t_ho:
+            s1 = float(smoothstep((tau - self.sw1[0]) / (self.sw1[1] - self.sw1[0])))
+            s2 = float(smoothstep((tau - self.sw2[0]) / (self.sw2[1] - self.sw2[0])))
+            return (self.xa + (centre - self.xa) * s1 + (self.xc - centre) * s2, 0.0, 0.0)
+        return (self.xc + self.r * float(prog.foot_pitch(tau)), 0.0, 0.0)
+
+    def point(self, tau: float) -> tuple:
+        """Return the ZMP (x, y, z) at one local time tau of the half step."""
+        return self._point(tau, self.centre)
+
+    def __call__(self, tau) -> np.ndarray:
+        """Return the ZMP (n, 3) at local times tau in [0, T/2]."""
+        tt = np.atleast_1d(np.asarray(tau, dtype=float))
+        return np.array([self.point(float(t)) for t in tt])
+
+    def _choose_centre(self) -> float:
+        """Return the centre point that makes the law's mean equal the natural ZMP's mean."""
+        from .zmp import ZmpDynamics
+        prog = self.prog
+        zd = ZmpDynamics(prog.bm)
+        n = 200
+        tau = (np.arange(n) + 0.5) * self.half / n
+        q, dq, ddq = prog.legs_all(tau)
+        nat = np.zeros(n)
+        a = prog.anchor_position(0)
+        co, dco, ddco = np.zeros(8), np.zeros(8), np.zeros(8)
+        for i, t in enumerate(tau):
+            co[:6], dco[:6], ddco[:6] = q[i], dq[i], ddq[i]
+            zd.place(co, dco, ddco, 'l', a, prog.phase(float(t)))
+            nat[i] = zd.zmp_point(0.0)[0] - a[0]
+        lo = np.array([self._point(float(t), 0.0)[0] for t in tau])
+        hi = np.array([self._point(float(t), 1.0)[0] for t in tau])
+        slope = float(np.mean(hi - lo))
+        c = float(np.mean(nat - lo)) / slope if slope > 0 else 0.5 * (self.xa + self.xc)
+        self.natural_mean = float(np.mean(nat))
+        margin = 0.01
+        return float(np.clip(c, self.xa + margin, self.xc - margin))
+
+
+def compare_with_winter(prog, n: int = 1000) -> dict:
+    """Compare a program's left hip, knee and ankle with Winter's adult (summary figures).
+
+    Over one cycle (n samples of the program as played, ``legs_all``): the correlation r and
+    the mean-removed RMS difference (degrees) per joint, the peak joint accelerations against
+    Winter's (his curves' series at his period scaled to the program's period T:
+    acceleration ~ 1 / T^2), and the mean knee flexion in mid-stance (20-40 % of the cycle).
+    The ankle is compared with Winter's dorsiflexion relative to heel strike, so only its
+    shape (mean removed) is meaningful.
+    """
+    ref = winter_curves()
+    T = prog.T
+    u = np.arange(n) / n
+    q, _, ddq = prog.legs_all(u * T)
+    ours = {'hip': q[:, 2], 'knee': q[:, 1], 'ankle': q[:, 0]}
+    acc = {'hip': ddq[:, 2], 'knee': ddq[:, 1], 'ankle': ddq[:, 0]}
+    out = {}
+    for k in ('hip', 'knee', 'ankle'):
+        a, b = ours[k], ref[k](u)
+        d = (a - a.mean()) - (b - b.mean())
+        peak_w = float(np.max(np.abs(ref[k](u, 2)))) / T ** 2
+        out[k] = {'r': float(np.corrcoef(a, b)[0, 1]),
+                  'rms_deg': float(np.degrees(np.sqrt(np.mean(d * d)))),
+                  'peak_acc_rad_s2': float(np.max(np.abs(acc[k]))),
+                  'winter_peak_acc_rad_s2': peak_w,
+                  'peak_acc_ratio': float(np.max(np.abs(acc[k]))) / peak_w}
+    mid = (u >= 0.2) & (u <= 0.4)
+    out['midstance_knee_deg'] = float(np.degrees(np.mean(ours['knee'][mid])))
+    out['winter_midstance_knee_deg'] = float(np.degrees(np.mean(ref['knee'](u)[mid])))
+    return out

@@ -1,0 +1,170 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The kinematic algorithm from biometric data (biped_control.biometric), against Winter's data.
+
+The references are things the code did not produce: Winter's adult curves (the shipped CSV,
+read here with numpy, not through the module's series), the foot geometry of
+config/biped.yaml, and a finite-difference evaluation of the ZMP (zmp.moments_sum_formula)
+instead of the inverse dynamics the synthesis uses.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from biped_control.biometric import WINTER_FILE, BiometricProgram, compare_with_winter
+from biped_control.gait import load_gait
+from biped_control.model import BipedModel
+from biped_control.zmp import ZmpDynamics, moments_sum_formula
+
+
+@pytest.fixture(scope='module')
+def bm():
+    """Return the default biped."""
+    return BipedModel()
+
+
+@pytest.fixture(scope='module')
+def prog(bm):
+    """Return the level program at S = 1, T = T0 (Winter's own period)."""
+    return BiometricProgram(bm, load_gait('level'))
+
+
+def _winter_raw():
+    arr = np.genfromtxt(WINTER_FILE, delimiter=',', skip_header=2)[:-1]
+    return arr[:, 0] / 100.0, {'hip': arr[:, 1], 'knee': arr[:, 2], 'ankle': arr[:, 3]}
+
+
+def test_joints_follow_winter(prog):
+    """Level, S = 1: hip, knee, ankle against Winter's 2 % samples: r >= 0.9, RMS <= 5 deg."""
+    u, raw = _winter_raw()
+    q = np.degrees(prog.legs_all(u * prog.T)[0])       # (ankle, knee, hip) of the left leg
+    ours = {'hip': q[:, 2], 'knee': q[:, 1], 'ankle': q[:, 0]}
+    for k in ('hip', 'knee', 'ankle'):
+        a, b = ours[k], raw[k]
+        r = np.corrcoef(a, b)[0, 1]
+        rms = np.sqrt(np.mean(((a - a.mean()) - (b - b.mean())) ** 2))
+        assert r >= 0.9 and rms <= 5.0, f'{k}: r = {r:.3f}, RMS = {rms:.2f} deg'
+    mid = (u >= 0.2) & (u <= 0.4)
+    assert np.mean(ours['knee'][mid]) <= 15.0          # no crouch: a person is at about 10
+    assert prog.T == pytest.approx(0.987)
+
+
+def test_peak_accelerations_within_one_and_a_half_winters(prog):
+    """The program's peak joint accelerations are at most 1.5 times Winter's (the summary's)."""
+    cmp = compare_with_winter(prog)
+    u, raw = _winter_raw()
+    for k in ('hip', 'knee', 'ankle'):
+        # Winter's peak from his 2 % samples by central differences, at his period
+        x = np.radians(raw[k])
+        dd = (np.roll(x, -1) - 2 * x + np.roll(x, 1)) / (0.02 * prog.T) ** 2
+        assert cmp[k]['peak_acc_rad_s2'] <= 1.5 * max(np.max(np.abs(dd)),
+                                                      cmp[k]['winter_peak_acc_rad_s2']), k
+        assert cmp[k]['peak_acc_ratio'] <= 1.5, (k, cmp[k])
+
+
+def test_the_stance_foot_rolls_heel_flat_toes(bm, prog):
+    """Phases a, b, c of Fig. 5: the stance foot stands on pad A, on A-B-C, then on B-C.
+
+    Forward kinematics of the program with the pelvis level: the heel pad touches the ground
+    (its centre r above it) from heel strike to foot flat, all three pads in phase b, the toe
+    pads from heel off to toe off; the foot pitches toe up, flat, toe down in turn.
+    """
+    r = bm.params.transducers.radius
+    zd = ZmpDynamics(bm)
+    a0 = prog.anchor_position(0)
+    sites = [zd.m.site(f'l_site_{p}').id for p in 'ABC']
+    for frac, phase in ((0.03, 'heel'), (0.2, 'sole'), (0.4, 'toe')):
+        t = frac * prog.T
+        assert prog.phase(t) == phase
+        c = np.zeros(8)
+        c[:6] = prog.legs_all(t)[0]
+        zd.place(c, None, None, 'l', a0, phase)
+        z = np.array([zd.data.site_xpos[s][2] for s in sites])
+        R = zd.data.xmat[zd.m.body('l_foot').id].reshape(3, 3)
+        pitch = math.atan2(R[0, 2], R[0, 0])
+        if phase == 'heel':
+            assert abs(z[0] - r) < 1e-9 and np.all(z[1:] > r + 0.005) and pitch < -0.05
+        elif phase == 'sole':
+            assert np.all(np.abs(z - r) < 1e-5) and abs(pitch) < 1e-4
+        else:
+            assert np.all(np.abs(z[1:] - r) < 1e-9) and z[0] > r + 0.005 and pitch > 0.05
+        # the pelvis stays level: the kinematic algorithm's pelvis has no angular motion
+        Rp = zd.data.xmat[zd.m.body('pelvis').id].reshape(3, 3)
+        assert np.allclose(Rp, np.eye(3), atol=1e-12)
+
+
+def test_double_support_closes(bm, prog):
+    """In the double support the rear foot stands on its toe pads too (within 0.5 mm)."""
+    r = bm.params.transducers.radius
+    zd = ZmpDynamics(bm)
+    sites = [zd.m.site(f'r_site_{p}').id for p in 'BC']
+    a0 = prog.anchor_position(0)
+    gaps = []
+    for t in np.linspace(0.0, prog.t_ds, 12)[1:-1]:
+        c = np.zeros(8)
+        c[:6] = prog.legs_all(t)[0]
+        zd.place(c, None, None, 'l', a0, prog.phase(t))
+        gaps += [zd.data.site_xpos[s][2] - r for s in sites]
+    assert np.max(np.abs(gaps)) < 5e-4
+    assert prog.closure_error < 5e-4
+
+
+def test_rolling_placement_against_finite_differences(bm, prog):
+    """The ZMP of the rolling placements equals a finite-difference evaluation of eqs. 12-13.
+
+    moments_sum_formula places the biped at t +- k h and differences the body positions and
+    orientations (no velocities, no mj_inverse); the ZMP from its wrench must match the
+    inverse dynamics of ZmpDynamics.place in the heel, whole-foot and toe phases.
+    """
+    zd = ZmpDynamics(bm)
+    a0 = prog.anchor_position(0)
+
+    def traj(t):
+        c = np.zeros(8)
+        c[:6] = prog.legs_all(t)[0]
+        c[6] = 0.05 * math.sin(7.0 * t)               # an arbitrary upper-body motion
+        c[7] = 0.02 * math.cos(5.0 * t)
+        return c
+
+    def rates(t, h=1e-5):
+        return (traj(t + h) - traj(t - h)) / (2 * h), \
+            (traj(t + h) - 2 * traj(t) + traj(t - h)) / h ** 2
+
+    for frac in (0.05, 0.2, 0.4):
+        t = frac * prog.T
+        phase = prog.phase(t)
+        dc, ddc = rates(t)
+        zd.place(traj(t), dc, ddc, 'l', a0, phase)
+        p_id = zd.zmp_point(0.0)
+        F, M = moments_sum_formula(zd, traj, t, (0.0, 0.0, 0.0), 'l', a0, pivot=phase)
+        p_fd = np.array([-M[1] / F[2], M[0] / F[2]])
+        assert np.linalg.norm(p_id[:2] - p_fd) < 2e-4, (phase, p_id, p_fd)
+
+
+def test_eq_46_scales_the_step_and_time(bm):
+    """Eq. 46: S scales every external leg angle, T the time; the step grows with S."""
+    spec = load_gait('level')
+    p08, p12 = (BiometricProgram(bm, spec, S=S) for S in (0.8, 1.2))
+    p_slow = BiometricProgram(bm, spec, S=1.0, T=2.0)
+    assert p08.step < p12.step
+    base = BiometricProgram(bm, spec)
+    u = np.linspace(0, 1, 50, endpoint=False)
+    # the same geometry at another period: angles equal at equal phase, speed halves
+    assert np.allclose(p_slow.legs_all(u * 2.0)[0], base.legs_all(u * base.T)[0], atol=1e-9)
+    assert p_slow.speed == pytest.approx(base.speed * base.T / 2.0)
