@@ -147,9 +147,10 @@ class Plant:
 
         The internal coordinates are ``phi(t)``, ``phi'(t)`` of the function generators
         (:meth:`biped_control.synergy.Synergy.evaluate`); the floating base follows from the
-        anchor foot standing flat and still with its sole point N at the synergy's
-        ``anchor_pos`` (:meth:`biped_control.zmp.ZmpDynamics.place`, the analysis kinematics
-        under which the synergy was computed).  Beyond the first period the footprints move on
+        anchor foot on the ground in its contact phase at ``t`` (flat with its sole point N at
+        the synergy's ``anchor_pos``, or rolling on its heel or toe pads:
+        :meth:`biped_control.zmp.ZmpDynamics.place`, the analysis kinematics under which the
+        synergy was computed).  Beyond the first period the footprints move on
         by one stride per period.  The pad spheres of radius r have their centres r above the
         sole, so with the sole on the ground they touch it; with ``settle`` the whole biped is
         then lowered by the penetration at which the soft contacts carry the vertical ground
@@ -174,7 +175,9 @@ class Plant:
         j = (i + 1) % n
         w = (u - syn.t[i]) / (syn.t[1] - syn.t[0])
         loads = (1.0 - w) * syn.loads[i] + w * syn.loads[j]
-        self._zd.place(phi, dphi, ddphi, anchor, pos)
+        from .synergy import CONTACT_NAMES      # local: synergy imports the model stack
+        pivot = CONTACT_NAMES.get(int(syn.contact[i, 0]), 'flat')
+        self._zd.place(phi, dphi, ddphi, anchor, pos, pivot)
         F, _ = self._zd.ground_wrench()
         self.set_state(self._zd.data.qpos, self._zd.data.qvel)
         dz = self.settle_depth(F[2], loads, ground_z=float(pos[2])) if settle else 0.0

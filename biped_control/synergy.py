@@ -54,9 +54,17 @@ from .model import BipedModel, COORDS
 from .zmp import EXTERNAL_ANGLES, ZmpDynamics
 
 ETA = np.diag([-1.0, 1.0, -1.0, 1.0])
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 _I_PSI = COORDS.index('trunk_pitch')
 _I_THETA = COORDS.index('frontal')
+
+
+#: Contact phase codes of the synergy's ``contact`` array (anchor foot, other foot): Fig. 5's
+#: phases a (heel), b (whole foot), c (toes), and no contact.
+#: 'flat' and 'sole' are both the whole-foot phase b; they differ in the analysis kinematics
+#: (biped_control.zmp.ZmpDynamics.place): the foot held flat, or the pelvis held level.
+CONTACT_CODES = {'heel': -1, 'flat': 0, 'toe': 1, 'swing': 2, 'sole': 3}
+CONTACT_NAMES = {v: k for k, v in CONTACT_CODES.items()}
 
 
 class SynthesisError(RuntimeError):
@@ -107,18 +115,23 @@ class HalfStep:
         self.zd = ZmpDynamics(bm)
         self.anchor_pos = prog.anchor_position(0)
         self.count = 0
-        law = prog.spec.zmp
         h = prog.half
-        brk = [prog.t_ds] if prog.t_ds > 0 else []
-        if law.blend == 0.0:     # the stepwise law of Fig. 5: integrate piece by piece
-            brk += [law.t_ab * h, law.t_bc * h]
-        self.breaks = sorted({0.0, h, *[b for b in brk if 0 < b < h]})
+        # integrate piece by piece between the switches of the contact phase and the ZMP law
+        self.breaks = sorted({0.0, h, *prog.phase_breaks()})
+        self.phases = [prog.phase(0.5 * (a + b)) for a, b in zip(self.breaks[:-1],
+                                                                 self.breaks[1:])]
+        self.pivot = 'flat'
         self._c = np.zeros(8)
         self._dc = np.zeros(8)
 
-    def accelerations(self, t: float, y: np.ndarray) -> np.ndarray:
-        """Return (theta'', psi'') from the equations of dynamic connections at (t, Y)."""
+    def accelerations(self, t: float, y: np.ndarray, pivot: str | None = None) -> np.ndarray:
+        """Return (theta'', psi'') from the equations of dynamic connections at (t, Y).
+
+        ``pivot``: the anchor foot's contact phase ('heel', 'flat', 'toe'; default: the
+        program's phase at t).
+        """
         prog = self.prog
+        pv = prog.phase(t) if pivot is None else pivot
         c, dc = self._c, self._dc
         q, dq, ddq = prog.legs_all(t)
         c[:6] = q
@@ -127,12 +140,12 @@ class HalfStep:
         px, py, pz = prog.zmp_law.point(t)
         a = self.anchor_pos
         p = (a[0] + px, a[1] + py, a[2] + pz)
-        dd_psi, dd_theta = self.zd.solve_accelerations(c, dc, ddq, p, 'l', self.anchor_pos)
+        dd_psi, dd_theta = self.zd.solve_accelerations(c, dc, ddq, p, 'l', self.anchor_pos, pv)
         return np.array([dd_theta, dd_psi])
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
-        """Return Y' for the ODE integrator."""
-        a = self.accelerations(t, y)
+        """Return Y' for the ODE integrator (in the contact phase of the current piece)."""
+        a = self.accelerations(t, y, self.pivot)
         return np.array([y[2], y[3], a[0], a[1]])
 
     def integrate(self, y0: np.ndarray, dense: bool = False, rtol: float | None = None):
@@ -148,7 +161,8 @@ class HalfStep:
             return lim - max(abs(yy[0]), abs(yy[1]))
         diverged.terminal = True
 
-        for a, b in zip(self.breaks[:-1], self.breaks[1:]):
+        for a, b, ph in zip(self.breaks[:-1], self.breaks[1:], self.phases):
+            self.pivot = ph
             sol = solve_ivp(self.rhs, (a, b), y, method='DOP853', rtol=rtol, atol=atol,
                             dense_output=dense, events=diverged)
             if sol.status == 1:
@@ -204,9 +218,9 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
     hist = []
     flip = np.array([1.0, -1.0, 1.0, -1.0])
 
-    def evaluate(yy):
+    def evaluate(yy, rtol=None):
         try:
-            yT = hs.integrate(yy)
+            yT = hs.integrate(yy, rtol=rtol)
         except SynthesisError:
             return None, None, math.inf
         r = yy - ETA @ yT
@@ -230,7 +244,7 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
         ng += 1
         while True:
             step = -eps * J * grad / max(float(np.dot(grad, grad)), 1e-300)
-            rc, yTc, Jc = evaluate(y + step)
+            rc, yTc, Jc = evaluate(y + step, o.fd_rtol)   # far from J = 0: looser tolerance
             if Jc < J:
                 D = D + np.outer(yTc - yT - D @ step, step) / float(np.dot(step, step))
                 y, r, yT, J = y + step, rc, yTc, Jc
@@ -244,6 +258,8 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
     # that J decreases monotonically (the paper: "if J is changing strictly monotonously, the
     # method can be used also when the phase coordinate differs considerably").
     # eqs. 8, 9, 17, 18: the local method, phi = A^-1 q
+    if ng:                          # the local method works at the full tolerance
+        r, yT, J = evaluate(y)
     fresh = False
     if D is None:
         D, _ = hs.sensitivity(y, yT)
@@ -320,13 +336,34 @@ class Synergy:
     loads: np.ndarray           #: F_Lj(t), (n, 8) drive torques along the program
     A: np.ndarray               #: (n, 8, 10) sensitivity matrix of eq. 28
     B: np.ndarray               #: (2, 10, 10) eq. 25 for the left / right anchor
-    series_a0: np.ndarray
-    series_a: np.ndarray
-    series_b: np.ndarray
+    contact: np.ndarray         #: (n, 2) contact phase codes (CONTACT_CODES) of anchor, other
+    ddphi_end: np.ndarray       #: (2, 8) phi'' just before T/2 and T (left limits, see below)
 
     ARRAYS = ('t', 'phi', 'dphi', 'ddphi', 'beta', 'dbeta', 'ddbeta', 'zmp', 'zmp_model',
-              'anchor', 'anchor_pos', 'alpha', 'loads', 'A', 'B', 'series_a0', 'series_a',
-              'series_b')
+              'anchor', 'anchor_pos', 'alpha', 'loads', 'A', 'B', 'contact', 'ddphi_end')
+
+    def __post_init__(self):
+        """Precompute the quintic Hermite segments of the program (see :meth:`evaluate`)."""
+        n = len(self.t)
+        h = self.period / n
+        p0, v0, a0 = self.phi, self.dphi * h, self.ddphi * h * h
+        p1, v1, a1 = (np.roll(x, -1, axis=0) for x in (p0, v0, a0))
+        # coefficients of s^0..s^5 on each segment [t_i, t_i + h], s = (t - t_i) / h
+        c = np.empty((n, 6, self.phi.shape[1]))
+        c[:, 0], c[:, 1], c[:, 2] = p0, v0, 0.5 * a0
+        c[:, 3] = 10 * (p1 - p0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
+        c[:, 4] = -15 * (p1 - p0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
+        c[:, 5] = 6 * (p1 - p0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
+        # at each support exchange (T/2, T) the ZMP equations change their anchor and psi'',
+        # theta'' may jump: the segments ending there take the left limits as end values
+        for seg, end in ((n // 2 - 1, 0), (n - 1, 1)):
+            a1e = self.ddphi_end[end] * h * h
+            d = a1e - a1[seg]
+            c[seg, 3] += 0.5 * d
+            c[seg, 4] -= d
+            c[seg, 5] += 0.5 * d
+        self._hermite = c
+        self._h = h
 
     @property
     def period(self) -> float:
@@ -355,31 +392,58 @@ class Synergy:
         return cls(meta=meta, **arrays)
 
     def evaluate(self, t, nu: int = 0, index=slice(None)) -> np.ndarray:
-        """Return phi (or its nu-th derivative, nu <= 2) at times t from the Fourier series.
+        """Return phi (or its nu-th derivative, nu <= 2) at times t: what the generators play.
 
-        ``index`` selects coordinates (an int gives one coordinate: shape of t).
+        The program is the piecewise quintic Hermite interpolant of the stored samples
+        (phi, phi', phi'' at every sample time, periodic in T): C2, exact at the samples, and
+        between them within the samples' own accuracy (the summary's ``playback`` figures
+        measure the ZMP law it keeps on a 1 kHz grid).  ``index`` selects coordinates (an int
+        gives one coordinate: the shape of t).
         """
         if nu not in (0, 1, 2):
             raise ValueError('nu must be 0, 1 or 2')
         tt = np.asarray(t, dtype=float)
-        K = self.series_a.shape[0]
-        w = 2 * np.pi / self.period * np.arange(1, K + 1)
-        ph = np.multiply.outer(tt, w)
-        cs, sn = np.cos(ph), np.sin(ph)
-        a, b = self.series_a[:, index], self.series_b[:, index]
-        wk = (w ** nu)[:, None] if a.ndim == 2 else w ** nu
+        x = np.mod(tt, self.period) / self._h
+        i = np.minimum(np.floor(x).astype(int), len(self.t) - 1)
+        s = (x - i)[..., None]
+        c = self._hermite[i]                               # (..., 6, 8)
         if nu == 0:
-            return self.series_a0[index] + cs @ a + sn @ b
-        if nu == 1:
-            return -(sn @ (wk * a)) + cs @ (wk * b)
-        return -(cs @ (wk * a) + sn @ (wk * b))
+            out = c[..., 5, :]
+            for k in (4, 3, 2, 1, 0):
+                out = out * s + c[..., k, :]
+        elif nu == 1:
+            out = ((((5 * c[..., 5, :] * s + 4 * c[..., 4, :]) * s + 3 * c[..., 3, :]) * s
+                    + 2 * c[..., 2, :]) * s + c[..., 1, :]) / self._h
+        else:
+            out = (((20 * c[..., 5, :] * s + 12 * c[..., 4, :]) * s + 6 * c[..., 3, :]) * s
+                   + 2 * c[..., 2, :]) / self._h ** 2
+        return out[..., index]
 
 
-def _fourier(x: np.ndarray, K: int) -> tuple:
-    """Fit a periodic series of K harmonics to uniform samples x over one period."""
-    n = len(x)
-    c = np.fft.rfft(x, axis=0)[:K + 1] / n
-    return c[0].real, 2 * c[1:].real, -2 * c[1:].imag
+def playback_zmp_error(syn: Synergy, prog, bm: BipedModel, rate: float = 1000.0) -> dict:
+    """Return how far the ZMP of the program as played back lies from the law (metres).
+
+    The function generators play ``Synergy.evaluate`` through the gait schedule
+    (biped_control.schedule.GaitSchedule, the nodes' own path); here it is evaluated on a grid
+    of ``rate`` Hz, offset by half a grid step from the stored samples, over one period, and
+    the ZMP of the model in that motion (the anchor in its contact phase) is compared with the
+    prescribed law of ``prog``.  Returns the median, 99th percentile and maximum distance.
+    """
+    from .schedule import GaitSchedule
+    T = syn.period
+    t = (np.arange(int(round(T * rate))) + 0.5) / rate
+    q, dq, ddq = GaitSchedule(syn).evaluate(t)
+    law = prog.zmp(t)
+    zd = ZmpDynamics(bm)
+    err = np.empty(len(t))
+    half = T / 2
+    for i, ti in enumerate(t):
+        k = int(ti // half)
+        tau = ti - k * half
+        zd.place(q[i], dq[i], ddq[i], 'lr'[k % 2], prog.anchor_position(k), prog.phase(tau))
+        err[i] = float(np.hypot(*(zd.zmp_point(law[i, 2])[:2] - law[i, :2])))
+    return {'rate_hz': rate, 'p50': float(np.median(err)), 'p99': float(np.percentile(err, 99)),
+            'max': float(err.max())}
 
 
 def plausibility(syn: Synergy, bm: BipedModel) -> list:
@@ -404,7 +468,7 @@ def plausibility(syn: Synergy, bm: BipedModel) -> list:
 
 
 def synthesize(bm: BipedModel, prog: KinematicProgram, opts: SolverOptions | None = None,
-               samples_per_half: int = 250, harmonics: int = 100,
+               samples_per_half: int = 500, playback: bool = True,
                y0: np.ndarray | None = None) -> tuple:
     """Compute the complete synergy for one kinematic program (eqs. 1-18, 25-28).
 
@@ -422,6 +486,7 @@ def synthesize(bm: BipedModel, prog: KinematicProgram, opts: SolverOptions | Non
         sel = (th >= sol.t[0] - 1e-12) & (th <= sol.t[-1] + 1e-12)
         Yh[sel] = sol.sol(th[sel]).T
     acc = np.array([hs.accelerations(t, y) for t, y in zip(th, Yh)])
+    acc_end = hs.accelerations(half, sols[-1].y[:, -1], hs.phases[-1])    # left limit at T/2
     # full period: the second half is the mirror image (eq. 14)
     t = np.arange(2 * n_h) * T / (2 * n_h)
     n = len(t)
@@ -441,17 +506,21 @@ def synthesize(bm: BipedModel, prog: KinematicProgram, opts: SolverOptions | Non
     alpha = np.ones(n)
     loads = np.zeros((n, 8))
     A = np.zeros((n, 8, 10))
+    contact = np.zeros((n, 2), dtype=int)
     for i in range(n):
         side = 'lr'[anchor[i]]
-        zd.place(phi[i], dphi[i], ddphi[i], side, anchor_pos[i])
+        tau = t[i] - anchor[i] * half
+        pv, other = prog.phase(tau), prog.other_phase(tau)
+        contact[i] = CONTACT_CODES[pv], CONTACT_CODES[other]
+        zd.place(phi[i], dphi[i], ddphi[i], side, anchor_pos[i], pv)
         zmp_model[i] = zd.zmp_point(zmp[i, 2])
-        alpha[i] = prog.zmp_law.anchor_share(t[i] - anchor[i] * half)
-        loads[i] = zd.joint_loads(phi[i], dphi[i], ddphi[i], side, anchor_pos[i], alpha[i])
-        A[i], _ = zd.sensitivity(phi[i], dphi[i], side, anchor_pos[i])
+        alpha[i] = prog.zmp_law.anchor_share(tau)
+        loads[i] = zd.joint_loads(phi[i], dphi[i], ddphi[i], side, anchor_pos[i], alpha[i], pv,
+                                  'flat' if other == 'swing' else other)
+        A[i], _ = zd.sensitivity(phi[i], dphi[i], side, anchor_pos[i], pv)
     B = np.stack([zd.external_matrix('l'), zd.external_matrix('r')])
     Bn = B[anchor][:, :, :8]              # xi_s = xi_f = 0 on the nominal synergy
     beta, dbeta, ddbeta = (np.einsum('nij,nj->ni', Bn, x) for x in (phi, dphi, ddphi))
-    a0, a, b = _fourier(phi, harmonics)
     err = np.linalg.norm(zmp_model[:, :2] - zmp[:, :2], axis=1)
     meta = {
         'format_version': FORMAT_VERSION, 'gait': prog.spec.kind, 'S': prog.S, 'T': prog.T,
@@ -459,14 +528,33 @@ def synthesize(bm: BipedModel, prog: KinematicProgram, opts: SolverOptions | Non
         'double_support_s': prog.t_ds, 'zmp_blend': prog.spec.zmp.blend,
         'coords': list(COORDS), 'Y0': y0s.tolist(), 'Y_order': ['theta', 'psi', 'dtheta', 'dpsi'],
         'solver': rep.as_dict(), 'zmp_error_max_m': float(err.max()),
-        'params_source': bm.params.source, 'harmonics': harmonics,
+        'params_source': bm.params.source, 'samples': 2 * samples_per_half,
         'program_fit_error_rad': prog.fit_error, 'refine_rms_m': prog.refine_history,
         'hip_height': prog.hip_height, 'com_height': prog.com_height,
         'pelvis_bob': prog.pelvis_bob,
     }
     meta['external_angles'] = list(EXTERNAL_ANGLES)
+    q_end, dq_end, ddq_end = prog.legs_all(np.array([half, T]))
+    ddphi_end = np.zeros((2, 8))
+    ddphi_end[:, :6] = ddq_end
+    ddphi_end[0, _I_THETA], ddphi_end[0, _I_PSI] = acc_end[0], acc_end[1]
+    ddphi_end[1, _I_THETA], ddphi_end[1, _I_PSI] = -acc_end[0], acc_end[1]
+    meta['contact_codes'] = CONTACT_CODES
+    meta['phase_breaks_s'] = list(prog.phase_breaks())
     syn = Synergy(meta, t, phi, dphi, ddphi, beta, dbeta, ddbeta, zmp, zmp_model, anchor,
-                  anchor_pos, alpha, loads, A, B, a0, a, b)
+                  anchor_pos, alpha, loads, A, B, contact, ddphi_end)
+    if playback:
+        meta['playback_zmp_error_m'] = playback_zmp_error(syn, prog, bm)
+    from .biometric import compare_with_winter
+    meta['winter'] = compare_with_winter(prog)
+    meta['kinematic_algorithm'] = 'biometric' if prog.spec.biometric is not None else \
+        'footprint paths'
+    if prog.spec.biometric is not None:
+        meta['biometric'] = {'closure_error_m': prog.closure_error,
+                             'correction_max_deg': prog.correction_max_deg,
+                             'zmp_centre_m': prog.zmp_law.centre,
+                             't_ab_s': prog.zmp_law.t_ab, 't_bc_s': prog.zmp_law.t_bc,
+                             'natural_zmp_mean_m': prog.zmp_law.natural_mean}
     bad = plausibility(syn, bm)
     meta['plausible'] = not bad
     meta['implausible_because'] = bad

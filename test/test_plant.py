@@ -38,7 +38,7 @@ def _standing_synergy(stride_x: float = 0.5) -> Synergy:
     The left foot is the anchor in the first half period, the right one (placed ``stride_x``
     ahead) in the second, so that the footprints advance by ``2 stride_x`` per period.
     """
-    n, K = 20, 2
+    n = 20
     t = np.arange(n) / n
     z8, z10 = np.zeros((n, 8)), np.zeros((n, 10))
     anchor = (t >= 0.5).astype(int)
@@ -46,8 +46,8 @@ def _standing_synergy(stride_x: float = 0.5) -> Synergy:
     return Synergy(meta={'T': 1.0}, t=t, phi=z8, dphi=z8, ddphi=z8, beta=z10, dbeta=z10,
                    ddbeta=z10, zmp=np.zeros((n, 3)), zmp_model=np.zeros((n, 3)), anchor=anchor,
                    anchor_pos=anchor_pos, alpha=np.ones(n), loads=z8,
-                   A=np.zeros((n, 8, 10)), B=np.zeros((2, 10, 10)), series_a0=np.zeros(8),
-                   series_a=np.zeros((K, 8)), series_b=np.zeros((K, 8)))
+                   A=np.zeros((n, 8, 10)), B=np.zeros((2, 10, 10)),
+                   contact=np.zeros((n, 2), dtype=int), ddphi_end=np.zeros((2, 8)))
 
 
 def test_standing_pads_loaded_and_carry_the_weight(bm):

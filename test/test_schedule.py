@@ -27,7 +27,7 @@ from biped_control.synergy import synthesize
 def pair():
     """Synthesize coarse level synergies at S = 1 and S = 0.9."""
     bm = BipedModel()
-    return [synthesize(bm, KinematicProgram(bm, load_gait('level'), S=S),
+    return [synthesize(bm, KinematicProgram(bm, load_gait('level_flat'), S=S),
                        samples_per_half=60)[0] for S in (1.0, 0.9)]
 
 
@@ -43,7 +43,12 @@ def test_switch_at_the_next_step_boundary_and_smooth(pair):
     np.testing.assert_allclose(q[0], a.evaluate(1.0), atol=1e-12)
     np.testing.assert_allclose(q[1], q[2], atol=1e-5)
     np.testing.assert_allclose(dq[1], dq[2], atol=1e-3)
-    np.testing.assert_allclose(ddq[1], ddq[3], atol=0.5)
+    # the legs' accelerations are continuous; psi'' and theta'' jump at every support
+    # exchange (eq. 1 changes its anchor foot there) in the synergy itself, and the blend
+    # (weight 0 at the switch) passes that jump on unchanged
+    np.testing.assert_allclose(ddq[1][:6], ddq[3][:6], atol=0.5)
+    np.testing.assert_allclose(ddq[1], a.evaluate(1.4999999, 2), atol=1e-3)
+    np.testing.assert_allclose(ddq[3], a.evaluate(1.5000001, 2), atol=1e-3)
     # after the blend (half a period of the new synergy) it is the new synergy
     t_late = 1.5 + b.period / 2 + 0.1
     q, _, _ = sch.evaluate(np.array([t_late]))

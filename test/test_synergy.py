@@ -20,10 +20,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from biped_control.gait import KinematicProgram, load_gait
+from biped_control.gait import KinematicProgram, load_gait, make_program
 from biped_control.model import BipedModel, COORDS
-from biped_control.synergy import ETA, HalfStep, Synergy, SynthesisError, synthesize
-from biped_control.synthesize import largest_plausible_S, synthesize_gait
+from biped_control.synergy import (CONTACT_NAMES, ETA, HalfStep, Synergy, SynthesisError,
+                                   synthesize)
+from biped_control.synthesize import fig7_case, synthesize_gait
 from biped_control.zmp import ZmpDynamics
 
 PSI, THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
@@ -56,7 +57,7 @@ def _zmp_error(bm, syn):
     err = []
     for i in range(len(syn.t)):
         zd.place(syn.phi[i], syn.dphi[i], syn.ddphi[i], 'lr'[int(syn.anchor[i])],
-                 syn.anchor_pos[i])
+                 syn.anchor_pos[i], CONTACT_NAMES[int(syn.contact[i, 0])])
         p = zd.zmp_point(syn.zmp[i, 2])
         err.append(np.linalg.norm(p[:2] - syn.zmp[i, :2]))
     return np.array(err)
@@ -99,7 +100,8 @@ def test_reintegration_reproduces_the_stored_synergy(bm, solved):
     n_h = len(syn.t) // 2
     th = syn.t[:n_h]
     ys = []
-    for a, b in zip(hs.breaks[:-1], hs.breaks[1:]):
+    for a, b, ph in zip(hs.breaks[:-1], hs.breaks[1:], hs.phases):
+        hs.pivot = ph                 # the anchor's contact phase on this piece
         sel = (th >= a) & (th < b)
         y_start = ys[-1][1] if ys else np.array(syn.meta['Y0'])
         sol = solve_ivp(hs.rhs, (a, b), y_start, method='Radau', rtol=1e-10, atol=1e-12,
@@ -114,11 +116,16 @@ def test_reintegration_reproduces_the_stored_synergy(bm, solved):
 
 
 @pytest.mark.slow
-def test_file_round_trip_and_series(solved, tmp_path):
-    """The stored Fourier series reproduces phi; a corrupt file is refused with a reason."""
-    syn, _ = solved[('level', 1.0, None)]
-    assert np.max(np.abs(syn.evaluate(syn.t) - syn.phi)) < 1e-4
-    assert np.max(np.abs(syn.evaluate(syn.t, 1)[:, :6] - syn.dphi[:, :6])) < 1e-6
+def test_file_round_trip_and_playback(bm, solved, tmp_path):
+    """What the generators play back is what was verified; a corrupt file is refused.
+
+    The program (Synergy.evaluate) is exact at the stored samples, and between them its ZMP
+    keeps the law within 1 mm on a 1 kHz grid (the summary's figure, checked here too).
+    """
+    syn, prog = solved[('level', 1.0, None)]
+    assert np.max(np.abs(syn.evaluate(syn.t) - syn.phi)) < 1e-12
+    assert np.max(np.abs(syn.evaluate(syn.t, 2) - syn.ddphi)) < 1e-9
+    assert syn.meta['playback_zmp_error_m']['max'] < 1e-3
     assert syn.A.shape == (len(syn.t), 8, 10) and syn.B.shape == (2, 10, 10)
     assert syn.loads.shape == (len(syn.t), 8) and np.all(np.isfinite(syn.loads))
     bad = tmp_path / 'bad.npz'
@@ -128,16 +135,25 @@ def test_file_round_trip_and_series(solved, tmp_path):
 
 
 @pytest.mark.slow
-def test_fig7_case_largest_S_at_T_2s(bm):
-    """At T = 2 s a plausible periodic solution exists for some S; beyond the largest, none."""
-    S, syn, _, why = largest_plausible_S(bm, 2.0, lo=0.4, hi=1.8, tol=0.1)
-    assert syn.meta['solver']['J'] < 1e-8
-    assert 0.4 <= S < 1.8, 'S = 1.8 (a 0.9 m step) should be beyond the legs at T = 2 s'
+@pytest.mark.parametrize('case', CASES, ids=[f'{k}-S{s}' for k, s, _ in CASES])
+def test_played_back_program_keeps_the_zmp_law(bm, solved, case):
+    """Every gait written: the played-back program's ZMP within 1 mm of the law (1 kHz)."""
+    syn, _ = solved[case]
+    pb = syn.meta['playback_zmp_error_m']
+    assert pb['rate_hz'] == 1000.0 and pb['max'] < 1e-3, pb
+
+
+@pytest.mark.slow
+def test_fig7_case_S1_T2(bm):
+    """Fig. 7's case, S = 1 and T = 2 s: a periodic solution with a closed psi-theta curve."""
+    syn, prog = fig7_case(bm, steps=2)
+    assert syn.meta['solver']['J'] < 1e-8 and prog.T == 2.0
     assert _zmp_error(bm, syn).max() < 1e-3
-    assert why and 'no plausible periodic solution' in why
-    # the next S past the bisection's bracket really has none
-    with pytest.raises(SynthesisError):
-        synthesize_gait(bm, 'level', min(S + 0.1, 1.8), 2.0)
+    assert syn.meta['playback_zmp_error_m']['max'] < 1e-3
+    psi, th = syn.phi[:, PSI], syn.phi[:, THETA]
+    assert np.max(np.abs(psi)) < math.radians(25) and np.max(np.abs(th)) < math.radians(25)
+    # the trunk compensates: the curve of Fig. 7 has amplitudes of degrees, not hundredths
+    assert np.ptp(psi) > math.radians(5) and np.ptp(th) > math.radians(2)
 
 
 def test_infeasible_request_gives_a_clear_error(bm):
@@ -148,7 +164,7 @@ def test_infeasible_request_gives_a_clear_error(bm):
 
 def test_half_step_map_is_the_papers_residual(bm):
     """The residual of eq. 15 is Y0 - eta Y^T for the half-step map (a short check)."""
-    prog = KinematicProgram(bm, load_gait('level'))
+    prog = make_program(bm, load_gait('level'))
     hs = HalfStep(bm, prog)
     y0 = np.array([0.01, 0.02, 0.0, 0.0])
     r = hs.residual(y0)
@@ -158,7 +174,7 @@ def test_half_step_map_is_the_papers_residual(bm):
 
 def test_synthesize_reports_iterations(bm):
     """The solver report carries the paper's gradient and Newton iteration counts and J."""
-    prog = KinematicProgram(bm, load_gait('level'), S=0.8)
+    prog = KinematicProgram(bm, load_gait('level_flat'), S=0.8)
     syn, rep = synthesize(bm, prog, samples_per_half=40)
     assert rep.J < 1e-8 and rep.newton_iterations >= 1
     assert syn.meta['solver']['gradient_iterations'] == rep.gradient_iterations
