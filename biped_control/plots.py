@@ -45,7 +45,9 @@ def phase_plane(syn, path: Path, title: str = '') -> None:
     ax[0].legend(fontsize=8)
     m = syn.meta
     fig.suptitle(title or f"{m['gait']} gait, S = {m['S']:.2f}, T = {m['T']:.2f} s: "
-                 f"compensating coordinates (cf. Fig. 7), J = {m['solver']['J']:.1e}")
+                 f"compensating coordinates (cf. Fig. 7), J = {m['solver']['J']:.1e}; "
+                 f"amplitudes psi {amplitude(syn.phi[:, _PSI]):.1f} deg, theta "
+                 f"{amplitude(syn.phi[:, _THETA]):.1f} deg")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -92,18 +94,28 @@ def zmp_path(syn, bm: BipedModel, path: Path) -> None:
 
 
 def joint_programs(syn, prog, path: Path) -> None:
-    """Plot the six leg programs and psi, theta over one period; Winter's curves for reference."""
+    """Plot the left hip, knee, ankle against Winter's curves, psi, theta and the loads.
+
+    The legends give r and the mean-removed RMS of the summary's comparison with Winter.
+    """
+    from .biometric import winter_curves
     t = syn.t / syn.period
     fig, ax = plt.subplots(2, 3, figsize=(13, 6.5))
     names = [('l_hip_pitch', 'hip'), ('l_knee', 'knee'), ('l_ankle_pitch', 'ankle')]
-    ref = prog.reference
+    ref = winter_curves()
+    cmp = syn.meta.get('winter', {})
     for j, (nm, key) in enumerate(names):
         a = ax[0, j]
-        a.plot(t * 100, np.degrees(syn.phi[:, COORDS.index(nm)]), 'k-', label='synthesized (left)')
-        if key in ref:
-            a.plot(ref['u'] * 100, np.degrees(ref[key]), color='tab:orange', lw=1,
-                   label='Winter App. A (level walking)')
-        a.set_title(nm)
+        q = np.degrees(syn.phi[:, COORDS.index(nm)])
+        a.plot(t * 100, q, 'k-', label='program (left leg)')
+        w = np.degrees(ref['raw'][key])
+        if key == 'ankle':          # Winter's ankle is relative to heel strike: align the means
+            w = w - w.mean() + q.mean()
+        c = cmp.get(key)
+        lab = 'Winter App. A (level walking)' + (
+            f'\nr = {c["r"]:.3f}, RMS = {c["rms_deg"]:.1f} deg (mean removed)' if c else '')
+        a.plot(ref['u'] * 100, w, 'o', color='tab:orange', ms=2.5, label=lab)
+        a.set_title(nm + (' (mean aligned)' if key == 'ankle' else ''))
         a.set_xlabel('% of the period (left heel strike = 0)')
         a.set_ylabel('deg')
         a.grid(alpha=0.3)
@@ -111,7 +123,7 @@ def joint_programs(syn, prog, path: Path) -> None:
     for j, (k, nm) in enumerate(((_PSI, 'psi (trunk pitch)'), (_THETA, 'theta (frontal)'))):
         a = ax[1, j]
         a.plot(t * 100, np.degrees(syn.phi[:, k]), 'k-')
-        a.set_title(nm)
+        a.set_title(f'{nm}: amplitude {amplitude(syn.phi[:, k]):.2f} deg')
         a.set_xlabel('% of the period')
         a.set_ylabel('deg')
         a.grid(alpha=0.3)
@@ -121,6 +133,48 @@ def joint_programs(syn, prog, path: Path) -> None:
     a.set_title('nominal servo loads F_L (N m)')
     a.legend(fontsize=6, ncol=2)
     a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def zmp_on_foot(syn, bm: BipedModel, path: Path) -> None:
+    """Plot the ZMP along the anchor foot over the half step, with its contact phases (Fig. 5).
+
+    x of the prescribed and of the model's ZMP relative to the anchor's footprint point N,
+    with the heel pad A and the toe line B-C of the foot and the rear foot's toe line; the
+    background marks the phases: double support, heel (a), whole foot (b), toes (c).
+    """
+    from .synergy import CONTACT_CODES
+    n = len(syn.t)
+    h = n // 2
+    tt = syn.t[:h] / syn.period * 100
+    x = syn.zmp[:h, 0] - syn.anchor_pos[:h, 0]
+    xm = syn.zmp_model[:h, 0] - syn.anchor_pos[:h, 0]
+    td = bm.params.transducers
+    fig, ax = plt.subplots(figsize=(10, 4.2))
+    colours = {CONTACT_CODES['heel']: 'tab:orange', CONTACT_CODES['toe']: 'tab:green'}
+    c = syn.contact[:h, 0]
+    ds = syn.alpha[:h] < 1.0
+    for sel, col, lab in ((ds, '0.85', 'double support'),
+                          (c == CONTACT_CODES['heel'], colours[CONTACT_CODES['heel']], 'a: heel'),
+                          (c == CONTACT_CODES['toe'], colours[CONTACT_CODES['toe']], 'c: toes')):
+        if np.any(sel):
+            ax.fill_between(tt, -0.6, 0.3, where=sel, color=col, alpha=0.25, label=lab,
+                            step='mid')
+    ax.axhline(-td.d1, color='tab:blue', lw=0.8, ls=':', label='heel pad A (l1 = d1)')
+    ax.axhline(td.d2, color='tab:blue', lw=0.8, ls='--', label='toe pads B-C (l2 = d2)')
+    ax.axhline(td.d2 - syn.meta['step_length'], color='tab:purple', lw=0.8, ls='--',
+               label="rear foot's toe pads")
+    ax.plot(tt, x, 'r-', lw=2, alpha=0.6, label='prescribed ZMP law')
+    ax.plot(tt, xm, 'k--', lw=1, label="model's ZMP along the synergy")
+    ax.set_ylim(min(-0.2, float(x.min()) - 0.05), 0.25)
+    ax.set_xlabel('% of the period (the half step from a heel strike)')
+    ax.set_ylabel('x relative to the anchor footprint N [m]')
+    ax.set_title(f"ZMP on the rolling foot ({syn.meta['gait']}, S = {syn.meta['S']:.2f}, "
+                 f"T = {syn.period:.2f} s)")
+    ax.legend(fontsize=7, loc='lower right', ncol=2)
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

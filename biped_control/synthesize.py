@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from .gait import GAIT_KINDS, KinematicProgram, load_gait
+from .gait import GAIT_KINDS, load_gait, make_program
 from .model import BipedModel, COORDS
 from .params import ConfigError, load_params
 from .synergy import SolverOptions, Synergy, SynthesisError, synthesize
@@ -57,27 +57,34 @@ def summary(syn: Synergy) -> dict:
 
 def synthesize_gait(bm: BipedModel, gait: str = 'level', S: float = 1.0,
                     T: float | None = None, gait_file: str | None = None,
-                    opts: SolverOptions | None = None, y0=None) -> tuple:
-    """Synthesize one gait; return (Synergy, KinematicProgram).  Raise SynthesisError."""
+                    opts: SolverOptions | None = None, y0=None,
+                    require_plausible: bool = True, quick: bool = False) -> tuple:
+    """Synthesize one gait; return (Synergy, program).  Raise SynthesisError.
+
+    With ``require_plausible=False`` a periodic solution that breaks a plausibility bound
+    (synergy.PLAUSIBLE) is returned anyway, the broken bounds in ``meta['implausible_because']``.
+    ``quick``: 100 samples per half period and no playback check (the (S, T) map's points).
+    """
     spec = load_gait(gait, gait_file)
     try:
-        prog = KinematicProgram(bm, spec, S=S, T=T)
+        prog = make_program(bm, spec, S=S, T=T)
     except ValueError as exc:
         raise SynthesisError(f'no plausible periodic solution for {gait} S = {S:g}, T = '
                              f'{T if T is not None else spec.period:g} s: {exc}') from None
     try:
-        syn, _ = synthesize(bm, prog, opts, y0=y0)
+        syn, _ = synthesize(bm, prog, opts, y0=y0, samples_per_half=100 if quick else 500,
+                            playback=not quick)
     except SynthesisError as exc:
         raise SynthesisError(f'no plausible periodic solution for {gait} S = {S:g}, '
                              f'T = {prog.T:g} s: {exc}') from None
-    if not syn.meta['plausible']:
+    if require_plausible and not syn.meta['plausible']:
         raise SynthesisError(
             f'no plausible periodic solution for {gait} S = {S:g}, T = {prog.T:g} s: '
             + '; '.join(syn.meta['implausible_because']))
     return syn, prog
 
 
-def write_outputs(syn: Synergy, prog: KinematicProgram, bm: BipedModel, folder: Path,
+def write_outputs(syn: Synergy, prog, bm: BipedModel, folder: Path,
                   make_plots: bool = True) -> dict:
     """Write synergy.npz, summary.json and the plots into ``folder``; return the summary."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -87,8 +94,31 @@ def write_outputs(syn: Synergy, prog: KinematicProgram, bm: BipedModel, folder: 
     if make_plots:
         plots.phase_plane(syn, folder / 'phase_plane.png')
         plots.zmp_path(syn, bm, folder / 'zmp_path.png')
+        plots.zmp_on_foot(syn, bm, folder / 'zmp_on_foot.png')
         plots.joint_programs(syn, prog, folder / 'joints.png')
     return s
+
+
+def fig7_case(bm: BipedModel, gait: str = 'level', S: float = 1.0, T: float = 2.0,
+              gait_file: str | None = None, steps: int = 4, log=None) -> tuple:
+    """Return (Synergy, program) of Fig. 7's case, S = 1 and T = 2 s, by continuation in T.
+
+    The repeatability solver starts from the solution at the gait's own period T0 and follows
+    it in ``steps`` steps of T to the requested one (from rest, the unstable upper body of the
+    slow gait diverges before the gradient method can act).  The solution is returned even if
+    it breaks a plausibility bound (recorded in ``meta['implausible_because']``); it raises
+    SynthesisError if no periodic solution is found.
+    """
+    spec = load_gait(gait, gait_file)
+    y0 = None
+    for Tk in np.linspace(spec.period, T, steps + 1):
+        syn, prog = synthesize_gait(bm, gait, S, float(Tk), gait_file, y0=y0,
+                                    require_plausible=False)
+        y0 = syn.meta['Y0']
+        if log:
+            log(f'  fig7 continuation: S = {S:g}, T = {Tk:.3f} s, '
+                f'J = {syn.meta["solver"]["J"]:.1e}')
+    return syn, prog
 
 
 def largest_plausible_S(bm: BipedModel, T: float = 2.0, gait: str = 'level',
@@ -126,16 +156,29 @@ def largest_plausible_S(bm: BipedModel, T: float = 2.0, gait: str = 'level',
 
 def st_map(bm: BipedModel, S_values, T_values, gait: str = 'level',
            gait_file: str | None = None, log=None) -> list:
-    """Solve over a grid of (S, T); return one record per point (the analogue of Fig. 10)."""
+    """Solve over a grid of (S, T); return one record per point (the analogue of Fig. 10).
+
+    Continuation: the T values are taken in order and, for each, the S values outward from
+    the one nearest to 1, each solve starting from its neighbour's solution (the first from
+    the nearest S of the previous T).
+    """
     out = []
+    S_values = [float(x) for x in S_values]
+    centre = int(np.argmin([abs(x - 1.0) for x in S_values]))
+    order = [centre] + [i for k in range(1, len(S_values))
+                        for i in (centre - k, centre + k) if 0 <= i < len(S_values)]
+    y_row = None
     for T in T_values:
-        y0 = None
-        for S in S_values:
+        found = {}
+        for i in order:
+            S = S_values[i]
+            near = [j for j in (i - 1, i + 1) if j in found]
+            y0 = found[near[0]] if near else y_row
             t0 = time.perf_counter()
-            rec = {'S': float(S), 'T': float(T)}
+            rec = {'S': S, 'T': float(T)}
             try:
-                syn, _ = synthesize_gait(bm, gait, S, T, gait_file, y0=y0)
-                y0 = syn.meta['Y0']
+                syn, _ = synthesize_gait(bm, gait, S, T, gait_file, y0=y0, quick=True)
+                found[i] = syn.meta['Y0']
                 s = summary(syn)
                 rec.update(plausible=True, J=s['solver']['J'], psi_amp_deg=s['psi_amp_deg'],
                            theta_amp_deg=s['theta_amp_deg'], psi_range_deg=s['psi_range_deg'],
@@ -147,6 +190,9 @@ def st_map(bm: BipedModel, S_values, T_values, gait: str = 'level',
             if log:
                 log(f"  map S = {S:.2f} T = {T:.2f}: "
                     + ('plausible' if rec['plausible'] else 'none: ' + rec['reason'][:80]))
+        if centre in found:
+            y_row = found[centre]
+    out.sort(key=lambda r: (r['T'], r['S']))
     return out
 
 
@@ -173,12 +219,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help='biped parameter file (default config/biped.yaml)')
     p.add_argument('--gaits', default=None, help='gait file (default config/gait.yaml)')
     p.add_argument('--fig7', action='store_true',
-                   help="also solve Fig. 7's case: T = 2 s with the largest plausible S")
+                   help="also solve Fig. 7's case: S = 1, T = 2 s (by continuation in T)")
     p.add_argument('--map', action='store_true', help='also compute the (S, T) map (Fig. 10)')
-    p.add_argument('--map-S', type=_range, default=_range('0.6:1.8:7'), metavar='LO:HI:N',
-                   help='S values of the map (default 0.6:1.8:7)')
-    p.add_argument('--map-T', type=_range, default=_range('0.6:2.0:5'), metavar='LO:HI:N',
-                   help='T values of the map in s (default 0.6:2.0:5)')
+    p.add_argument('--map-S', type=_range, default=_range('0.6:1.4:5'), metavar='LO:HI:N',
+                   help='S values of the map (default 0.6:1.4:5)')
+    p.add_argument('--map-T', type=_range, default=_range('0.7:2.0:4'), metavar='LO:HI:N',
+                   help='T values of the map in s (default 0.7:2.0:4)')
     p.add_argument('--no-plots', action='store_true', help='write no PNG files')
     p.add_argument('-q', '--quiet', action='store_true', help='print only errors')
     return p
@@ -218,13 +264,14 @@ def main(argv=None) -> int:
             f"-> {args.out / k}")
     if args.fig7:
         try:
-            S, syn, prog, why = largest_plausible_S(bm, 2.0, 'level', gait_file=args.gaits,
-                                                    log=log)
+            syn, prog = fig7_case(bm, 'level', gait_file=args.gaits, log=log)
             s = write_outputs(syn, prog, bm, args.out / 'fig7', not args.no_plots)
-            s['limit_reason'] = why
-            (args.out / 'fig7' / 'summary.json').write_text(json.dumps(s, indent=2))
-            index['fig7'] = {'S': S, 'T': 2.0, 'next_S_fails_because': why}
-            log(f'fig7: largest plausible S at T = 2 s is {S:.3f} (beyond: {why})')
+            index['fig7'] = {'S': s['S'], 'T': s['T'], 'J': s['solver']['J'],
+                             'implausible_because': s['implausible_because']}
+            log(f"fig7: S = {s['S']:g}, T = {s['T']:g} s, J = {s['solver']['J']:.1e}, psi "
+                f"amplitude {s['psi_amp_deg']:.1f} deg, theta {s['theta_amp_deg']:.1f} deg"
+                + (f" ({'; '.join(s['implausible_because'])})"
+                   if s['implausible_because'] else ''))
         except SynthesisError as exc:
             print(f'synthesize_gait: fig7: {exc}', file=sys.stderr)
             status = 1

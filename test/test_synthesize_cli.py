@@ -41,10 +41,14 @@ def test_one_gait_and_a_small_map(tmp_path):
     r = _run('--gait', 'level', '--out', str(tmp_path), '--map', '--map-S', '1.0:1.0:1',
              '--map-T', '1.0:1.0:1')
     assert r.returncode == 0, r.stderr
-    for f in ('synergy.npz', 'summary.json', 'phase_plane.png', 'zmp_path.png', 'joints.png'):
+    for f in ('synergy.npz', 'summary.json', 'phase_plane.png', 'zmp_path.png', 'joints.png',
+              'zmp_on_foot.png'):
         assert (tmp_path / 'level' / f).stat().st_size > 0, f
     s = json.loads((tmp_path / 'level' / 'summary.json').read_text())
     assert s['solver']['J'] < 1e-8 and s['plausible']
+    # the figures the summary promises: the played-back program's ZMP, Winter's comparison
+    assert s['playback_zmp_error_m']['max'] < 1e-3
+    assert {'hip', 'knee', 'ankle', 'midstance_knee_deg'} <= set(s['winter'])
     syn = Synergy.load(tmp_path / 'level' / 'synergy.npz')
     assert syn.meta['gait'] == 'level' and syn.phi.shape[1] == 8
     recs = json.loads((tmp_path / 'map' / 'map.json').read_text())
@@ -77,10 +81,16 @@ def test_malformed_gait_file_exits_2(tmp_path):
     r = _run('--gaits', str(bad), '--out', str(tmp_path / 'o'), timeout=60)
     assert r.returncode == 2 and 'not valid YAML' in r.stderr and 'Traceback' not in r.stderr
     data = yaml.safe_load(default_config_path('gait.yaml').read_text())
-    data['gaits']['level']['zmp']['t_bc'] = 1.0
+    data['gaits']['level_flat']['zmp']['t_bc'] = 1.0
+    bad.write_text(yaml.safe_dump(data))
+    r = _run('--gait', 'level_flat', '--gaits', str(bad), '--out', str(tmp_path / 'o'),
+             timeout=60)
+    assert r.returncode == 2 and 'gaits.level_flat.zmp.t_bc' in r.stderr
+    data = yaml.safe_load(default_config_path('gait.yaml').read_text())
+    data['gaits']['level']['biometric']['heel_off'] = 0.1       # before foot flat
     bad.write_text(yaml.safe_dump(data))
     r = _run('--gait', 'level', '--gaits', str(bad), '--out', str(tmp_path / 'o'), timeout=60)
-    assert r.returncode == 2 and 'gaits.level.zmp.t_bc' in r.stderr
+    assert r.returncode == 2 and 'gaits.level.biometric.heel_off' in r.stderr
 
 
 def test_no_solution_exits_1_with_the_reason(tmp_path):
