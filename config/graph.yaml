@@ -1,6 +1,6 @@
 # biped_control: the node graph of Fig. 18 as started by launch_graph (biped_control/launch_graph.py).
 graph:
-  synergy_file: out/synergy/level/synergy.npz   # written by `bash .ci/main` (synthesize_gait)
+  synergy_file: out/synergy/level_flat/synergy.npz   # written by `bash .ci/main` (synthesize_gait)
   mode: composed            # composed: all nodes in one process; processes: one per node
   timing: lockstep          # lockstep: the plant steps when all 8 servo commands arrived; realtime
   control_period: 0.002     # s, one control tick (an integer number of physics steps)

@@ -4,7 +4,7 @@
 # its parameters: ros2 run biped_control <node> --help.
 /**:
   ros__parameters:
-    synergy_file: out/synergy/level/synergy.npz   # written by `bash .ci/main`
+    synergy_file: out/synergy/level_flat/synergy.npz   # written by `bash .ci/main`
     use_sim_time: true
 plant_simulator:
   ros__parameters:

@@ -62,7 +62,7 @@ def synergy_file(tmp_path_factory):
     from biped_control.synergy import synthesize
 
     bm = BipedModel()
-    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level')), samples_per_half=60)
+    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat')), samples_per_half=60)
     path = tmp_path_factory.mktemp('synergy') / 'level.npz'
     syn.save(path)
     return path
@@ -76,7 +76,7 @@ def synergy09_file(tmp_path_factory):
     from biped_control.synergy import synthesize
 
     bm = BipedModel()
-    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level'), S=0.9),
+    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat'), S=0.9),
                         samples_per_half=60)
     path = tmp_path_factory.mktemp('synergy') / 'level_S0.9.npz'
     syn.save(path)

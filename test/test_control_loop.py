@@ -33,7 +33,7 @@ def bm():
 @pytest.fixture(scope='module')
 def syn(bm):
     """Synthesize the default level gait once (about 10 s)."""
-    s, _ = synthesize_gait(bm, 'level')
+    s, _ = synthesize_gait(bm, 'level_flat')
     return s
 
 

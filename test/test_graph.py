@@ -37,7 +37,7 @@ def level_file(tmp_path_factory):
     from biped_control.model import BipedModel
     from biped_control.synergy import synthesize
     bm = BipedModel()
-    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level')))
+    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat')))
     p = tmp_path_factory.mktemp('graph') / 'level.npz'
     syn.save(p)
     return p
@@ -50,7 +50,7 @@ def level09_file(tmp_path_factory):
     from biped_control.model import BipedModel
     from biped_control.synergy import synthesize
     bm = BipedModel()
-    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level'), S=0.9))
+    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat'), S=0.9))
     p = tmp_path_factory.mktemp('graph') / 'level_S0.9.npz'
     syn.save(p)
     return p
