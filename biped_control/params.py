@@ -282,3 +282,24 @@ def load_params(path: str | os.PathLike | None = None) -> BipedParams:
         return parse_params(data, str(p))
     except ConfigError as exc:
         raise ConfigError(f'{p}: {exc}') from None
+
+
+@dataclass(frozen=True)
+class InputLimits:
+    """Physical limits of the plant's inputs (``limits`` of config/biped.yaml)."""
+
+    max_torque: float        #: N m, per drive command
+    max_push_force: float    #: N, magnitude of a push
+
+
+def load_limits(path: str | os.PathLike | None = None) -> InputLimits:
+    """Load the ``limits`` section of a biped parameter file (default: config/biped.yaml)."""
+    p = Path(path) if path is not None else default_config_path()
+    data = load_yaml(p)
+    try:
+        lim = get(data, 'limits', '', 'map')
+        return InputLimits(
+            max_torque=get(lim, 'max_torque', 'limits', lo=0.0, lo_open=True, hi=1e6),
+            max_push_force=get(lim, 'max_push_force', 'limits', lo=0.0, hi=1e7))
+    except ConfigError as exc:
+        raise ConfigError(f'{p}: {exc}') from None

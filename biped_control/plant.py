@@ -383,6 +383,23 @@ class Plant:
         """Return True when the pelvis is below ``fall_height`` or the trunk tilts over 45 deg."""
         return bool(self.data.qpos[2] < self.fall_height or self.trunk_tilt() > FALL_TILT)
 
+    def instability(self) -> str | None:
+        """Return why the simulation is unstable since the last reset, or None.
+
+        MuJoCo answers a NaN, inf or huge qpos, qvel or qacc with a warning and a reset of
+        its state (the biped jumps to the origin, the time to 0): the warning counters
+        survive the reset, so any of them set, or a non-finite state, means the run is void.
+        """
+        d = self.data
+        for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                  mujoco.mjtWarning.mjWARN_BADQACC):
+            if d.warning[int(w)].number > 0:
+                return (f'MuJoCo {w.name} (NaN, inf or huge value at DOF '
+                        f'{d.warning[int(w)].lastinfo}): it reset the simulation')
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            return 'the state holds NaN or inf'
+        return None
+
     def contact_slip(self) -> np.ndarray:
         """Return the (6,) horizontal speeds [m/s] of the pads' ground points (0 when unloaded).
 

@@ -70,3 +70,9 @@ contact:
 simulation:
   timestep: 0.001      # s
   gravity: 9.81        # m/s^2
+
+# Physical limits of the plant's inputs (docs/architecture.md, "Input limits"): a command or a
+# push beyond them is rejected and counted by plant_simulator, never applied.
+limits:
+  max_torque: 2000.0        # N m, one drive's command (the servos saturate at 150-260 N m)
+  max_push_force: 5000.0    # N, magnitude of a push (about 7 body weights)

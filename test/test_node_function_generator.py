@@ -49,8 +49,9 @@ def test_program_matches_the_synergy_on_sim_time(rclpy_context, synergy_file, sp
     ex.add_node(probe)
     msg = Clock()
     msg.clock.sec, msg.clock.nanosec = 1, 300_000_000
-    assert spin_until(ex, lambda: (clock.publish(msg) or True) and fg.get_clock().now()
-                      .nanoseconds == 1_300_000_000)
+    assert spin_until(ex, lambda: (clock.publish(msg) or True)
+                      and fg.program_clock.now_ns == 1_300_000_000)
+    assert fg.get_parameter('use_sim_time').value is False     # the node runs on /clock
     assert spin_until(ex, lambda: any(m.header.stamp.sec == 1 for m in got))
     m = [m for m in got if m.header.stamp.sec == 1][-1]
     assert m.joint_names == [joint] and len(m.points) == fg.p['points']
@@ -75,21 +76,31 @@ def test_bad_parameters_are_refused(rclpy_context, synergy_file, spin_until):
             Parameter('joint', value='l_elbow')])
     with pytest.raises(ValueError, match='window must be >= 2 publish_period'):
         FunctionGenerator(context=rclpy_context, parameter_overrides=[
-            Parameter('synergy_file', value=str(synergy_file)),
+            Parameter('synergy_file', value=str(synergy_file)), Parameter('joint', value='l_knee'),
             Parameter('window', value=0.01), Parameter('publish_period', value=0.05)])
+    with pytest.raises(ValueError, match='joint must be one of'):     # no silent default
+        FunctionGenerator(context=rclpy_context, parameter_overrides=[
+            Parameter('synergy_file', value=str(synergy_file))])
     fg = FunctionGenerator(context=rclpy_context, parameter_overrides=[
-        Parameter('synergy_file', value=str(synergy_file))])
+        Parameter('synergy_file', value=str(synergy_file)), Parameter('joint', value='l_knee')])
     res = fg.set_parameters([Parameter('window', value=-1.0)])
     assert not res[0].successful and fg.p['window'] == 0.2
     res = fg.set_parameters([Parameter('publish_period', value=0.04)])
     assert res[0].successful and fg.p['publish_period'] == 0.04
+    # the cross-parameter rule holds on set too: window >= 2 publish_period
+    res = fg.set_parameters([Parameter('publish_period', value=0.15)])
+    assert not res[0].successful and 'window must be >= 2' in res[0].reason
+    assert fg.p['publish_period'] == 0.04
+    res = fg.set_parameters([Parameter('use_sim_time', value=True)])
+    assert not res[0].successful
     fg.destroy_node()
 
 
 def test_executable_exits_2_with_a_clear_message(tmp_path):
     """A missing synergy file ends the process with status 2 and one line, no traceback."""
     r = subprocess.run([sys.executable, '-m', 'biped_control.nodes.function_generator',
-                        '--ros-args', '-p', f'synergy_file:={tmp_path / "missing.npz"}'],
+                        '--ros-args', '-p', f'synergy_file:={tmp_path / "missing.npz"}',
+                        '-p', 'joint:=l_knee'],
                        capture_output=True, text=True, timeout=60, env=dict(os.environ))
     assert r.returncode == 2, r.stderr
     assert 'not a biped_control synergy file' in r.stderr and 'Traceback' not in r.stderr
@@ -111,7 +122,8 @@ def test_parameters_from_the_params_file(synergy_file, tmp_path):
     try:
         fg = FunctionGenerator(context=ctx, cli_args=['--ros-args', '-r', '__node:=fg_r_knee'])
         assert fg.p['joint'] == 'r_knee' and fg.p['window'] == 0.3
-        assert fg.get_parameter('use_sim_time').value is True
+        # use_sim_time: true in the params file is switched off (no node runs on sim time)
+        assert fg.get_parameter('use_sim_time').value is False
         fg.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

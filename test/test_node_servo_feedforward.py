@@ -150,7 +150,7 @@ def test_synced_servo_waits_for_the_dM_of_its_tick(rclpy_context, synergy_file, 
     dm.header.stamp.nanosec, dm.effort = 10_000_000, [-3.0] * 8
     comp.publish(dm)
     assert spin_until(ex, lambda: sv.ticks == 1)
-    ref.program, ref.feedforward, ref.dM = sv.program, sv.feedforward, -3.0
+    ref.programs, ref.feedforwards, ref.dM = sv.programs, sv.feedforwards, -3.0
     ref.on_state(js)                                        # the same tick with that dM
     assert sv.servo.torque == ref.servo.torque
     for n in (fg, ff, sv, ref, probe):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 from typing import Any, Callable, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -25,6 +26,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -49,6 +51,131 @@ QOS_PROGRAM = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 def stamp_ns(stamp) -> int:
     """Return a builtin_interfaces/Time (a header stamp) in integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def valid_stamp_ns(stamp) -> int | None:
+    """Return a header stamp in ns, or None when it is before 0 or has nanosec >= 1e9.
+
+    Every stamp the graph makes is a tick of the plant's sim time (>= 0); a negative one
+    would overflow the bag's uint64 time and order before every tick.
+    """
+    sec, nsec = int(stamp.sec), int(stamp.nanosec)
+    if sec < 0 or not 0 <= nsec < 1_000_000_000:
+        return None
+    return sec * 1_000_000_000 + nsec
+
+
+#: Largest plausible magnitude of a joint angle [rad], rate [rad/s], generic value (a torque,
+#: a force, a moment, an acceleration): anything beyond is rejected as corrupt (1e308 is
+#: finite but makes every computation that touches it overflow to inf, then NaN).
+POSITION_LIMIT = 100.0
+RATE_LIMIT = 1e4
+VALUE_LIMIT = 1e7
+#: How far ahead of a node's newest tick a stamped input may be filed (ns of sim time), and
+#: how many stamps a store keyed by stamp keeps: a flood of future stamps cannot grow it.
+STORE_HORIZON_NS = 1_000_000_000
+STORE_MAX = 1000
+
+
+def bounded(values, limit: float) -> bool:
+    """Return whether every value is finite and within +-``limit`` (NaN fails)."""
+    for v in values:
+        if not -limit <= v <= limit:
+            return False
+    return True
+
+
+def file_by_stamp(store: dict, ns: int, value, newest_ns: int | None) -> bool:
+    """File ``value`` under ``ns`` in ``store``; False (not filed) when ``ns`` is too far ahead.
+
+    Too far ahead: more than STORE_HORIZON_NS after ``newest_ns`` (the node's newest tick;
+    None before the first: no horizon).  Beyond STORE_MAX stamps the oldest goes.
+    """
+    if newest_ns is not None and ns > newest_ns + STORE_HORIZON_NS:
+        return False
+    store[ns] = value
+    while len(store) > STORE_MAX:
+        del store[min(store)]
+    return True
+
+
+class TickSequence:
+    """The order of a node's ticks (joint_states stamps): next, repeated, late or early.
+
+    ``check(ns)`` returns 'next' (after the newest, by at most ``gap_ns``: the node computes
+    it and it becomes the newest), 'repeat' (the newest again: the lock-step plant
+    re-publishes a tick it waits for), 'late' (before the newest) or 'early' (more than
+    ``gap_ns`` after it).  Late and early ticks are not computed; ``resync`` consecutive ones,
+    each after the previous by at most ``gap_ns`` (a restarted plant), start a new sequence.
+    """
+
+    def __init__(self, gap_ns: int = STORE_HORIZON_NS, resync: int = 5):
+        """Start before the first tick."""
+        self.gap_ns, self.resync = gap_ns, resync
+        self.newest = None
+        self.resyncs = 0
+        self._odd = []
+
+    def check(self, ns: int) -> str:
+        """Classify tick ``ns`` (and make it the newest when it is 'next')."""
+        prev = self.newest
+        if prev is not None and ns == prev:
+            return 'repeat'
+        if prev is None or prev < ns <= prev + self.gap_ns:
+            self.newest, self._odd = ns, []
+            return 'next'
+        odd = self._odd
+        if odd and odd[-1] < ns <= odd[-1] + self.gap_ns:
+            odd.append(ns)
+        else:
+            self._odd = odd = [ns]
+        if len(odd) >= self.resync:
+            self.newest, self._odd = ns, []
+            self.resyncs += 1
+            return 'next'
+        return 'late' if ns < prev else 'early'
+
+
+def load_synergy(path: str):
+    """Load a synergy file and check its contents; raise ValueError naming the file.
+
+    Beyond Synergy.load (format, keys): every array finite, T and S positive and finite, the
+    series and the samples of the 8 coordinates consistent.  A truncated or corrupt .npz
+    (zipfile, zlib, EOF errors) is a ValueError too.
+    """
+    import numpy as np
+
+    from ..model import COORDS
+    from ..synergy import Synergy
+    try:
+        syn = Synergy.load(path)
+    except ValueError:
+        raise
+    except Exception as exc:                        # BadZipFile, zlib.error, EOFError, ...
+        raise ValueError(f'{path}: not a readable synergy file ({type(exc).__name__}: '
+                         f'{exc})') from None
+    try:
+        T, S = float(syn.meta['T']), float(syn.meta['S'])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f'{path}: meta must hold numbers S and T') from None
+    if not (math.isfinite(T) and T > 0 and math.isfinite(S) and S > 0):
+        raise ValueError(f'{path}: S and T must be positive and finite, got S={S}, T={T}')
+    n8 = len(COORDS)
+    for k in syn.ARRAYS:
+        a = np.asarray(getattr(syn, k))
+        if a.dtype.kind not in 'biuf':
+            raise ValueError(f'{path}: {k} is not numeric')
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f'{path}: {k} holds NaN or inf')
+    n = len(syn.t)
+    for k in ('phi', 'dphi', 'ddphi', 'loads'):
+        if np.shape(getattr(syn, k)) != (n, n8):
+            raise ValueError(f'{path}: {k} must have shape ({n}, {n8}), got '
+                             f'{np.shape(getattr(syn, k))}')
+    if n < 2 or np.shape(syn.series_a0) != (n8,) or np.ndim(syn.series_a) != 2 \
+            or np.shape(syn.series_a)[1] != n8 or np.shape(syn.series_b) != np.shape(syn.series_a):
+        raise ValueError(f'{path}: the Fourier series do not describe the {n8} coordinates')
+    return syn
 
 
 class ParameterSpec:
@@ -91,28 +218,64 @@ class ParameterSpec:
 class BipedNode(Node):
     """A node with declared, validated parameters and a diagnostics publisher."""
 
+    #: Cross-parameter rules: callables p -> reason or None, checked at start-up and on set.
+    rules: Sequence[Callable[[dict], str | None]] = ()
+
     def __init__(self, name: str, specs: Sequence[ParameterSpec], **kwargs):
         """Declare every parameter of ``specs``; raise ValueError naming a bad one."""
         super().__init__(name, **kwargs)
         self._specs = {s.name: s for s in specs}
         self.p = {}
         for s in specs:
-            value = self.declare_parameter(s.name, s.default, s.descriptor()).value
+            try:
+                value = self.declare_parameter(s.name, s.default, s.descriptor()).value
+            except ParameterException as exc:   # a wrong type or a value out of its range
+                why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise ValueError(f'parameter {s.name}: {why}') from None
             why = s.check(value)
             if why:
                 raise ValueError(f'parameter {why}')
             self.p[s.name] = value
+        for rule in self.rules:
+            why = rule(self.p)
+            if why:
+                raise ValueError(f'parameter {why}')
+        self._no_sim_time()
         self.add_on_set_parameters_callback(self._on_set)
         self.counters = {'rejected_messages': 0}
         self.last_rejection = ''
         self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_CONTROL)
 
+    def _no_sim_time(self) -> None:
+        """Keep the node on wall time: no biped_control node reads ROS sim time.
+
+        The plant stamps every message with its tick and the nodes compute on those stamps
+        (docs/architecture.md); ``use_sim_time: true`` (a params file) would only make
+        rclpy's time source parse /clock, where a corrupt (negative) clock raises inside
+        rclpy.  It is switched off with a warning, and setting it later is refused.
+        """
+        from rclpy.parameter import Parameter
+        if self.has_parameter('use_sim_time') and self.get_parameter('use_sim_time').value:
+            self.set_parameters([Parameter('use_sim_time', value=False)])
+            self.get_logger().warning('use_sim_time ignored: biped_control nodes run on the '
+                                      "stamps of the plant's ticks, not on ROS sim time")
+
     def _on_set(self, params) -> SetParametersResult:
+        new = dict(self.p)
         for prm in params:
+            if prm.name == 'use_sim_time' and prm.value:
+                why = 'use_sim_time: biped_control nodes do not run on ROS sim time'
+                return SetParametersResult(successful=False, reason=why)
             s = self._specs.get(prm.name)
             if s is None:
                 continue
             why = s.check(prm.value)
+            if why:
+                self.get_logger().warning(f'rejected parameter change: {why}')
+                return SetParametersResult(successful=False, reason=why)
+            new[prm.name] = prm.value
+        for rule in self.rules:
+            why = rule(new)
             if why:
                 self.get_logger().warning(f'rejected parameter change: {why}')
                 return SetParametersResult(successful=False, reason=why)
@@ -122,8 +285,16 @@ class BipedNode(Node):
         return SetParametersResult(successful=True)
 
     def reject(self, what: str) -> None:
-        """Count and log (throttled) a rejected message; the node keeps its last good data."""
+        """Count and log (throttled) a rejected message; the node keeps its last good data.
+
+        Counted in ``rejected_messages`` and, when ``what`` starts with ``<topic>: ``, in
+        ``rejected_<topic>`` too (both in /diagnostics).
+        """
         self.counters['rejected_messages'] += 1
+        head, sep, _ = what.partition(':')
+        if sep and head.isidentifier():
+            key = f'rejected_{head}'
+            self.counters[key] = self.counters.get(key, 0) + 1
         self.last_rejection = what
         self.get_logger().warning(f'rejected message: {what}', throttle_duration_sec=1.0)
 
@@ -201,6 +372,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
     except RCLError as exc:     # e.g. a malformed --ros-args rule: say it, no traceback
         print(f'biped_control: error: {str(exc).split(", at ")[0]}', file=sys.stderr)
         return 2
+    _finished.clear()
+    rclpy.get_default_context().on_shutdown(_exit_watchdog)
     node = None
     try:
         node = factory()
@@ -217,8 +390,42 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None,
         name = node.get_name() if node is not None else 'biped_control'
         print(f'[{name}] error: {exc}', file=sys.stderr)
         return 2
+    except (RuntimeError, RCLError) as exc:
+        if rclpy.ok():          # not a signal's shutdown racing the executor: say it
+            name = node.get_name() if node is not None else 'biped_control'
+            print(f'[{name}] error: {type(exc).__name__}: {exc}', file=sys.stderr)
+            return 1
     finally:
-        if node is not None:
-            node.destroy_node()
+        _finished.set()
+        try:
+            if node is not None:
+                node.destroy_node()
+        except (RuntimeError, RCLError):        # pragma: no cover - shutdown race
+            pass
         rclpy.try_shutdown()
     return 0
+
+
+#: Wall time (s) a process may take to end after SIGINT / SIGTERM shut its context down.
+EXIT_GRACE_S = 5.0
+
+
+def _exit_watchdog() -> None:
+    """On context shutdown (SIGINT, SIGTERM): end the process if it has not ended in time.
+
+    rclpy's signal handler only shuts the context down; a main thread busy in native code
+    (seen once: a function generator that ignored both signals until SIGKILL) would never
+    return to Python.  A daemon thread ends the process after EXIT_GRACE_S instead.
+    """
+    import os
+
+    def _later():
+        if not _finished.wait(EXIT_GRACE_S):
+            print(f'biped_control: still running {EXIT_GRACE_S:g} s after the shutdown; '
+                  'exiting', file=sys.stderr)
+            os._exit(0)
+    threading.Thread(target=_later, daemon=True, name='exit_watchdog').start()
+
+
+#: Set when run_node has left its spin (the watchdog then has nothing to do).
+_finished = threading.Event()

@@ -59,10 +59,10 @@ from sensor_msgs.msg import Imu, JointState
 
 from ..control_loop import CompensationParams, FunctionGenerators, GyroCompensation
 from ..model import COORDS
-from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node, stamp_ns
+from .common import (BipedNode, file_by_stamp, load_synergy, ParameterSpec, QOS_CONTROL,
+                     RATE_LIMIT, run_node, stamp_ns, TickSequence, valid_stamp_ns, VALUE_LIMIT)
 from .function_generator import dominant, make_schedule, switch_to
-from .transducer_feedback import check_joint_states, FEEDBACK_FIELDS
+from .transducer_feedback import check_joint_states, count_sequence, FEEDBACK_FIELDS
 
 _DEFAULT = CompensationParams()
 MODES = ('gyro', 'transducer', 'auto')
@@ -102,7 +102,7 @@ class CompensatorNode(BipedNode):
         super().__init__('compensator', PARAMS, **kwargs)
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
-        self.synergy = syn = Synergy.load(self.p['synergy_file'])
+        self.synergy = syn = load_synergy(self.p['synergy_file'])
         self.params = CompensationParams(c0=self.p['c0'], c1=self.p['c1'], c2=self.p['c2'],
                                          tau=self.p['tau'])
         # per synergy: (GyroCompensation: eqs. 19-30 along it, its FunctionGenerators)
@@ -114,10 +114,13 @@ class CompensatorNode(BipedNode):
         self.feedback = None       # the seven FEEDBACK_FIELDS values
         self.by_tick = {'state': {}, 'imu': {}, 'feedback': {}}   # sync: stamp ns -> input
         self.ticks = 0
+        self.sequence = TickSequence()
+        self.newest_ns = None      # the newest tick (gait commands stamped before it: late)
         self.path = 'none'
         self.dM = np.zeros(len(COORDS))
         self.counters.update(imu_missing=0, feedback_missing=0, gyro_ticks=0,
-                             transducer_ticks=0, zero_ticks=0)
+                             transducer_ticks=0, zero_ticks=0, late_states=0, early_states=0,
+                             resyncs=0, conflicting_inputs=0, dropped_future=0)
         self.pub = self.create_publisher(JointState, 'compensation', QOS_CONTROL)
         self.create_subscription(Imu, 'imu', self.on_imu, QOS_CONTROL)
         self.create_subscription(JointState, 'transducer_feedback', self.on_feedback,
@@ -135,8 +138,10 @@ class CompensatorNode(BipedNode):
         o, w = msg.orientation, msg.angular_velocity
         quat = np.array([o.w, o.x, o.y, o.z], float)
         gyro = np.array([w.x, w.y, w.z], float)
-        if not (np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro))):
-            return self.reject('imu: NaN or inf')
+        if not (np.all(np.isfinite(quat)) and np.all(np.abs(gyro) <= RATE_LIMIT)):
+            return self.reject('imu: NaN, inf or an implausible rate')
+        if valid_stamp_ns(msg.header.stamp) is None:
+            return self.reject('imu: stamp before 0 or nanosec >= 1e9')
         n = float(np.linalg.norm(quat))
         if abs(n - 1.0) > 1e-3:
             return self.reject(f'imu: orientation is not a unit quaternion (|q| = {n:.3g})')
@@ -147,12 +152,15 @@ class CompensatorNode(BipedNode):
         """Keep the newest transducer feedback (FEEDBACK_FIELDS by name, in effort)."""
         if list(msg.name) != list(FEEDBACK_FIELDS):
             return self.reject(f'transducer_feedback: names must be {list(FEEDBACK_FIELDS)}')
-        v = np.asarray(msg.effort, float)
-        if v.shape != (len(FEEDBACK_FIELDS),):
-            return self.reject(f'transducer_feedback: {v.size} values, expected '
+        if len(msg.effort) != len(FEEDBACK_FIELDS):
+            return self.reject(f'transducer_feedback: {len(msg.effort)} values, expected '
                                f'{len(FEEDBACK_FIELDS)}')
-        if not np.all(np.isfinite(v)) or v[_LOADED] not in (0.0, 1.0):
-            return self.reject('transducer_feedback: NaN, inf or all_loaded not 0/1')
+        v = np.asarray(msg.effort, float)
+        if not np.all(np.abs(v) <= VALUE_LIMIT) or v[_LOADED] not in (0.0, 1.0):
+            return self.reject('transducer_feedback: NaN, inf, implausible values or '
+                               'all_loaded not 0/1')
+        if valid_stamp_ns(msg.header.stamp) is None:
+            return self.reject('transducer_feedback: stamp before 0 or nanosec >= 1e9')
         self.feedback = v
         self._arrived('feedback', msg, v)
 
@@ -161,7 +169,18 @@ class CompensatorNode(BipedNode):
         if not self.p['sync']:
             return
         ns = stamp_ns(msg.header.stamp)
-        self.by_tick[kind][ns] = value
+        if self.newest_ns is not None and ns < self.newest_ns and kind != 'state':
+            return                                      # a tick already computed
+        table = self.by_tick[kind]
+        if ns in table:
+            same = all(np.array_equal(a, b) for a, b in zip(table[ns], value)) \
+                if isinstance(value, tuple) else np.array_equal(table[ns], value)
+            if not same:
+                self.counters['conflicting_inputs'] += 1      # keep the first
+            return
+        if not file_by_stamp(table, ns, value, self.newest_ns):
+            self.counters['dropped_future'] += 1
+            return
         self._try(ns)
 
     def _needs(self) -> tuple:
@@ -224,6 +243,8 @@ class CompensatorNode(BipedNode):
         if isinstance(checked, str):
             return self.reject(checked)
         q, dq = checked
+        if count_sequence(self, self.sequence, stamp_ns(msg.header.stamp)) in ('late', 'early'):
+            return
         if self.p['sync']:
             self._arrived('state', msg, (q, dq, msg.header.stamp))
             return

@@ -43,8 +43,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..model import COORDS
 from ..schedule import GaitSchedule
-from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
+from .common import (BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, QOS_PROGRAM,
+                     run_node, valid_stamp_ns)
 
 #: The parameters of every node that publishes a program ahead of the clock.
 PROGRAM_PARAMS = (
@@ -61,9 +61,17 @@ PROGRAM_PARAMS = (
                   lo=0.001, hi=10.0),
 )
 PARAMS = PROGRAM_PARAMS + (
-    ParameterSpec('joint', 'l_knee', 'the joint whose program this generator produces',
+    ParameterSpec('joint', '', 'the joint whose program this generator produces (required)',
                   read_only=True, choices=COORDS),
 )
+
+
+def window_rule(p: dict) -> str | None:
+    """The cross-parameter rule of a program publisher: window >= 2 publish_period."""
+    if p['window'] < 2 * p['publish_period']:
+        return (f"window must be >= 2 publish_period (the program would have gaps): window = "
+                f"{p['window']:g}, publish_period = {p['publish_period']:g}")
+    return None
 
 
 def grid_start(now_ns: int, period: float) -> float:
@@ -75,7 +83,15 @@ def grid_start(now_ns: int, period: float) -> float:
 def make_schedule(node) -> tuple:
     """Return (GaitSchedule of the node's synergy from t0, the synergy library)."""
     paths = [p.strip() for p in node.p['synergy_library'].split(',') if p.strip()]
-    return GaitSchedule(node.synergy, node.p['t0']), [Synergy.load(p) for p in paths]
+    return GaitSchedule(node.synergy, node.p['t0']), [load_synergy(p) for p in paths]
+
+
+def now_ns(node) -> int | None:
+    """Return a gait follower's newest clock time (ns): its /clock, or its newest tick."""
+    pc = getattr(node, 'program_clock', None)
+    if pc is not None:
+        return pc.now_ns if pc.slot is not None else None
+    return getattr(node, 'newest_ns', None)
 
 
 def switch_to(node, msg: Vector3Stamped) -> None:
@@ -83,13 +99,22 @@ def switch_to(node, msg: Vector3Stamped) -> None:
     S, T = msg.vector.x, msg.vector.y
     if not (math.isfinite(S) and math.isfinite(T)):
         return node.reject('gait_command: NaN or inf')
+    ns = valid_stamp_ns(msg.header.stamp)
+    if ns is None:
+        return node.reject('gait_command: stamp before 0 or nanosec >= 1e9')
+    now = now_ns(node)
+    if now is not None and ns < now:
+        # switching at a step boundary already past would skip the blend (and, with other
+        # followers not yet at that time, switch them at other boundaries)
+        return node.reject(f'gait_command: stamped t = {ns / 1e9:.3f} s, before the clock '
+                           f'{now / 1e9:.3f} s (send it ahead of its time)')
     match = [s for s in node.library + [node.synergy]
              if abs(s.meta['S'] - S) < 1e-6 and abs(s.meta['T'] - T) < 1e-6]
     if not match:
         have = ', '.join(f"(S={s.meta['S']:g}, T={s.meta['T']:g})"
                          for s in node.library + [node.synergy])
         return node.reject(f'gait_command: no synergy for S={S:g}, T={T:g} (have {have})')
-    t_cmd = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    t_cmd = ns / 1e9
     node.switch_time = node.schedule.request(t_cmd, match[0])
     node.get_logger().info(f'S = {S:g}, T = {T:g} from t = {node.switch_time:.3f} s')
     if hasattr(node, 'publish_window'):
@@ -124,10 +149,19 @@ class ProgramClock:
         node.create_subscription(ClockMsg, '/clock', self.on_clock, QOS_CONTROL)
 
     def on_clock(self, msg: ClockMsg) -> None:
-        """Publish the window of a new slot (or of an earlier one, after a clock reset)."""
-        self.now_ns = int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+        """Publish the window of a new slot (or of an earlier one, after a clock reset).
+
+        A /clock equal to the previous one is the lock-step plant re-publishing a tick it has
+        waited 0.2 s for: the current window is published again (a servo may have lost it, or
+        have been handed a bad one).  A negative clock or one with nanosec >= 1e9 is rejected.
+        """
+        ns = valid_stamp_ns(msg.clock)
+        if ns is None:
+            return self.node.reject('clock: negative or nanosec >= 1e9')
+        repeated = ns == self.now_ns and self.slot is not None
+        self.now_ns = ns
         self.period_ns = int(round(self.node.p['publish_period'] * 1e9))
-        if self.now_ns // self.period_ns != self.slot:
+        if repeated or self.now_ns // self.period_ns != self.slot:
             self.publish()
 
     def publish(self) -> None:
@@ -155,16 +189,15 @@ def _ns_duration(ns: int) -> Duration:
 class FunctionGenerator(BipedNode):
     """Publish one joint's program phi_j, phi_j', phi_j'' for a window ahead of the clock."""
 
+    rules = (window_rule,)
+
     def __init__(self, **kwargs):
         """Declare the parameters, load the synergy, start the publishing timer."""
         super().__init__('function_generator', PARAMS, **kwargs)
-        if self.p['window'] < 2 * self.p['publish_period']:
-            raise ValueError('parameter window must be >= 2 publish_period (the program would '
-                             'have gaps)')
         path = self.p['synergy_file']
         if not path:
             raise ValueError('parameter synergy_file is required')
-        self.synergy = Synergy.load(path)
+        self.synergy = load_synergy(path)
         self.schedule, self.library = make_schedule(self)
         self.index = COORDS.index(self.p['joint'])
         topic = f"program/{self.p['joint']}"

@@ -42,14 +42,15 @@ from trajectory_msgs.msg import JointTrajectory
 from ..model import COORDS
 from ..program import ProgramWindow
 from ..servo import PneumaticServo, ServoParams
-from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node, stamp_ns
+from .common import (BipedNode, bounded, file_by_stamp, load_synergy, ParameterSpec,
+                     POSITION_LIMIT, QOS_CONTROL, QOS_PROGRAM, RATE_LIMIT, run_node, stamp_ns,
+                     STORE_HORIZON_NS, valid_stamp_ns, VALUE_LIMIT)
 from .load_feedforward import SERVO_PARAMS, servo_bank
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz (for the reflected inertia of the drive)',
                   read_only=True),
-    ParameterSpec('joint', 'l_knee', 'the drive this servo positions', read_only=True,
+    ParameterSpec('joint', '', 'the drive this servo positions (required)', read_only=True,
                   choices=COORDS),
     ParameterSpec('control_period', 0.002, 'nominal tick (s), used for the first tick',
                   lo=1e-4, hi=0.1),
@@ -60,6 +61,15 @@ PARAMS = (
                   read_only=True),
 ) + SERVO_PARAMS
 
+#: A tick more than this many control periods after the last one answered is "early"; one
+#: before it "late": neither steps the valve model (they are counted).  RESYNC consecutive
+#: such ticks, increasing by at most MAX_GAP periods each (a plant restarted, a stream that
+#: really jumped), make the servo follow the new sequence.
+MAX_GAP = 10
+RESYNC = 5
+#: Program windows a servo holds per stream (the newest that covers a tick is used).
+WINDOWS = 4
+
 
 def _window(msg: JointTrajectory, column: int) -> ProgramWindow:
     # knot times in integer ns, then seconds: one knot is the same float in every window
@@ -68,7 +78,48 @@ def _window(msg: JointTrajectory, column: int) -> ProgramWindow:
              for p in msg.points]
     q = [p.positions[column] for p in msg.points]
     dq = [p.velocities[column] for p in msg.points]
+    if not (bounded(q, POSITION_LIMIT) and bounded(dq, RATE_LIMIT)):
+        raise ValueError('NaN, inf or implausible values (|q| > 100 rad or |dq| > 1e4 rad/s)')
     return ProgramWindow(times, q, dq)
+
+
+class WindowStore:
+    """The few newest program windows of one stream, keyed by their start (ns).
+
+    A window that ends before the last tick answered (stale, e.g. stamped 0) or starts more
+    than STORE_HORIZON_NS after it (far future) is refused; beyond WINDOWS the window whose
+    start lies farthest from the last tick goes.  So one bad window never replaces the good
+    ones: the servo keeps answering from whichever window covers its tick.
+    """
+
+    def __init__(self):
+        """Start empty."""
+        self.by_start = {}
+        self.newest = None
+
+    def add(self, start_ns: int, win: ProgramWindow, ref_ns: int | None) -> str | None:
+        """File ``win``; return why it is refused, or None.  ``ref_ns``: the last tick."""
+        if ref_ns is not None:
+            if win.t[-1] * 1e9 < ref_ns:
+                return 'stale window (it ends before the last tick answered)'
+            if start_ns > ref_ns + STORE_HORIZON_NS:
+                return f'window starts more than {STORE_HORIZON_NS / 1e9:g} s after the tick'
+            for k in [k for k, w in self.by_start.items() if w.t[-1] * 1e9 < ref_ns]:
+                del self.by_start[k]
+        self.by_start[start_ns] = win
+        ref = start_ns if ref_ns is None else ref_ns
+        while len(self.by_start) > WINDOWS:
+            del self.by_start[max(self.by_start, key=lambda k: abs(k - ref))]
+        self.newest = win
+        return None
+
+    def covering(self, t: float) -> ProgramWindow | None:
+        """Return the window with the latest start that covers ``t`` (s), or None."""
+        best, best_start = None, None
+        for k, w in self.by_start.items():
+            if (best_start is None or k > best_start) and w.covers(t):
+                best, best_start = w, k
+        return best
 
 
 class JointServo(BipedNode):
@@ -79,7 +130,7 @@ class JointServo(BipedNode):
         super().__init__('joint_servo', PARAMS, **kwargs)
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
-        syn = Synergy.load(self.p['synergy_file'])
+        syn = load_synergy(self.p['synergy_file'])
         self.joint = self.p['joint']
         k = COORDS.index(self.joint)
         bank = servo_bank(self, syn)
@@ -89,15 +140,21 @@ class JointServo(BipedNode):
         # synergy (biped_control.plant.Plant.reset_from_synergy) with the drives at those loads
         self.servo = PneumaticServo(self.params, torque0=float(syn.loads[0, k]))
         self.k = k
-        self.program = None
-        self.feedforward = None
+        self.programs = WindowStore()
+        self.feedforwards = WindowStore()
         self.dM = 0.0
         self.dM_at = {}            # sync_compensation: stamp ns -> dM of that tick
         self.waiting = {}          # sync_compensation: the tick waiting for its dM
         self.t_prev = None
+        self.ns_prev = None        # stamp (ns) of the last tick answered
+        self.ns_seen = None        # stamp (ns) of the newest tick in sequence (answered or not)
+        self.answered = None       # (phi, dphi) of that tick
+        self._odd = []             # stamps of consecutive late / early ticks (resync)
         self.last = None
         self.ticks = 0
-        self.counters.update(program_missing=0, feedforward_missing=0)
+        self.counters.update(program_missing=0, feedforward_missing=0, repeated_ticks=0,
+                             conflicting_states=0, late_states=0, early_states=0, resyncs=0,
+                             conflicting_compensation=0, dropped_future=0)
         self.cmd = self.create_publisher(JointState, 'joint_commands', QOS_CONTROL)
         self._out = JointState(name=[self.joint])
         self.create_subscription(JointTrajectory, f'program/{self.joint}', self.on_program,
@@ -109,58 +166,124 @@ class JointServo(BipedNode):
         self.create_timer(1.0, lambda: self.publish_diagnostics(
             values={'ticks': self.ticks, 'torque': float(self.servo.torque)}))
 
+    @property
+    def program(self) -> ProgramWindow | None:
+        """Return the newest accepted program window (None before the first)."""
+        return self.programs.newest
+
+    @property
+    def feedforward(self) -> ProgramWindow | None:
+        """Return the newest accepted feedforward window (None before the first)."""
+        return self.feedforwards.newest
+
     def _check_points(self, msg: JointTrajectory, n: int) -> str | None:
-        if len(msg.points) < 2:
-            return 'fewer than two points'
+        if not 2 <= len(msg.points) <= 100_000:
+            return f'{len(msg.points)} points (2 to 100000 expected)'
+        if valid_stamp_ns(msg.header.stamp) is None:
+            return 'stamp before 0 or nanosec >= 1e9'
         for p in msg.points:
             if len(p.positions) != n or len(p.velocities) != n:
                 return f'a point has {len(p.positions)} positions / {len(p.velocities)} ' \
                        f'velocities, expected {n}'
+            if p.time_from_start.sec < 0 or p.time_from_start.nanosec >= 1_000_000_000:
+                return 'a point has a negative time_from_start or nanosec >= 1e9'
         return None
 
-    def _accept(self, what: str, msg: JointTrajectory, column: int, n: int):
-        """Return the window of ``column`` or None (the message is then rejected and counted)."""
+    def _accept(self, what: str, store: WindowStore, msg: JointTrajectory, column: int,
+                n: int) -> None:
+        """File the window of ``column`` in ``store``, or reject and count the message."""
         why = self._check_points(msg, n)
         if why is None:
             try:
-                return _window(msg, column)
+                why = store.add(stamp_ns(msg.header.stamp), _window(msg, column), self.ns_prev)
             except ValueError as exc:
                 why = str(exc)
-        self.reject(f'{what}: {why}')
-        return None
+        if why is not None:
+            self.reject(f'{what}: {why}')
 
     def on_program(self, msg: JointTrajectory) -> None:
-        """Keep the function generator's newest window."""
+        """Keep the function generator's newest windows."""
         if list(msg.joint_names) != [self.joint]:
-            return self.reject(f'program for {list(msg.joint_names)}, not [{self.joint}]')
-        self.program = self._accept('program', msg, 0, 1) or self.program
+            return self.reject(f'program: for {list(msg.joint_names)[:3]}, not [{self.joint}]')
+        self._accept('program', self.programs, msg, 0, 1)
 
     def on_feedforward(self, msg: JointTrajectory) -> None:
-        """Keep the load feedforward's newest window (this drive's column)."""
+        """Keep the load feedforward's newest windows (this drive's column)."""
         names = list(msg.joint_names)
-        if self.joint not in names:
-            return self.reject(f'feedforward without {self.joint}')
-        self.feedforward = self._accept('feedforward', msg, names.index(self.joint),
-                                        len(names)) or self.feedforward
+        if self.joint not in names or len(set(names)) != len(names):
+            return self.reject(f'feedforward: without {self.joint}, or a name twice')
+        self._accept('feedforward', self.feedforwards, msg, names.index(self.joint),
+                     len(names))
 
     def on_compensation(self, msg: JointState) -> None:
         """Keep the newest compensating moment of this drive (and, synced, by its tick)."""
         names = list(msg.name)
-        if len(msg.effort) != len(names) or self.joint not in names:
+        if len(msg.effort) != len(names) or self.joint not in names \
+                or names.count(self.joint) != 1:
             return self.reject('compensation: names and efforts do not match this drive')
         v = msg.effort[names.index(self.joint)]
-        if not math.isfinite(v):
-            return self.reject('compensation: NaN or inf')
+        if not -VALUE_LIMIT <= v <= VALUE_LIMIT:
+            return self.reject('compensation: NaN, inf or implausible dM')
+        ns = valid_stamp_ns(msg.header.stamp)
+        if ns is None:
+            return self.reject('compensation: stamp before 0 or nanosec >= 1e9')
+        if not self._synced():
+            self.dM = v
+            return
+        if self.ns_prev is not None and ns <= self.ns_prev:
+            return                             # a tick already answered: nothing to do
+        old = self.dM_at.get(ns)
+        if old is not None:
+            if old != v:
+                self.counters['conflicting_compensation'] += 1   # keep the first
+            return
+        if not file_by_stamp(self.dM_at, ns, v, self.ns_seen):
+            self.counters['dropped_future'] += 1
+            return
         self.dM = v
-        if self._synced():
-            ns = stamp_ns(msg.header.stamp)
-            self.dM_at[ns] = v
-            waiting = self.waiting.pop(ns, None)
-            if waiting is not None:
-                self.on_state(waiting)
+        waiting = self.waiting.pop(ns, None)
+        if waiting is not None:
+            self.on_state(waiting)
 
     def _synced(self) -> bool:
         return self.p['sync_compensation'] and self.p['use_compensation']
+
+    def _sequence(self, ns: int, phi: float, dphi: float) -> bool:
+        """Return whether tick ``ns`` is the next one to answer (else it is handled here).
+
+        A repeated tick (the lock-step plant re-publishes one it waits for) gets the same
+        answer again without stepping the model; one with other values than the first is
+        counted as conflicting and gets the same answer.  A late or early tick is counted
+        and not answered.
+        """
+        prev = self.ns_prev
+        if prev is None:
+            return True
+        if ns == prev:
+            key = 'repeated_ticks' if (phi, dphi) == self.answered else 'conflicting_states'
+            self.counters[key] += 1
+            if self.last is not None:
+                self.cmd.publish(self.last)
+            return False
+        gap = MAX_GAP * int(round(self.p['control_period'] * 1e9))
+        if prev < ns <= prev + gap:
+            self._odd = []
+            return True
+        odd = self._odd
+        if odd and odd[-1] < ns <= odd[-1] + gap:
+            odd.append(ns)
+        else:
+            self._odd = odd = [ns]
+        if len(odd) >= RESYNC:
+            self.counters['resyncs'] += 1
+            self.get_logger().warning(f'joint_states: followed a new tick sequence at '
+                                      f't = {ns / 1e9:.3f} s (was {prev / 1e9:.3f} s)')
+            self._odd = []
+            self.ns_prev = self.t_prev = self.ns_seen = None
+            self.dM_at.clear()
+            return True
+        self.counters['late_states' if ns < prev else 'early_states'] += 1
+        return False
 
     def on_state(self, msg: JointState) -> None:
         """One control tick: compute and publish the torque for the measured state.
@@ -174,35 +297,42 @@ class JointServo(BipedNode):
             return self.reject('joint_states: names, positions and velocities do not match')
         i = names.index(self.joint)
         phi, dphi = msg.position[i], msg.velocity[i]
-        if not (math.isfinite(phi) and math.isfinite(dphi)):
-            return self.reject('joint_states: NaN or inf')
+        if not (-POSITION_LIMIT <= phi <= POSITION_LIMIT and -RATE_LIMIT <= dphi <= RATE_LIMIT):
+            return self.reject('joint_states: NaN, inf or implausible angle or rate')
         stamp = msg.header.stamp
-        t = stamp.sec + stamp.nanosec * 1e-9
-        if t == self.t_prev and self.last is not None:
-            self.cmd.publish(self.last)      # a repeated tick: answer again, do not step
+        ns = valid_stamp_ns(stamp)
+        if ns is None:
+            return self.reject('joint_states: stamp before 0 or nanosec >= 1e9')
+        if not self._sequence(ns, phi, dphi):
             return
-        dt = self.p['control_period'] if self.t_prev is None or t <= self.t_prev \
-            else t - self.t_prev
-        if self.program is None or not self.program.covers(t):
+        self.ns_seen = ns
+        t = ns / 1e9
+        dt = self.p['control_period'] if self.ns_prev is None else (ns - self.ns_prev) / 1e9
+        program = self.programs.covering(t)
+        if program is None:
             self.counters['program_missing'] += 1
             return
         dM = self.dM if self.p['use_compensation'] else 0.0
         if self._synced():
-            ns = stamp_ns(stamp)
             if ns not in self.dM_at:
                 self.waiting = {ns: msg}            # answered when its dM arrives
                 return
             dM = self.dM_at[ns]
-            for k in [k for k in self.dM_at if k < ns]:
+            for k in [k for k in self.dM_at if k <= ns]:
                 del self.dM_at[k]
-        u = self.program.value(t)
+        u = program.value(t)
         if self.p['use_feedforward']:
-            if self.feedforward is None or not self.feedforward.covers(t):
+            ff = self.feedforwards.covering(t)
+            if ff is None:
                 self.counters['feedforward_missing'] += 1   # no answer: a lock-step plant
                 return                                      # repeats the tick
-            u += self.feedforward.value(t)
+            u += ff.value(t)
+        before = self.servo.torque
         tau = self.servo.step(dt, u, phi, dphi, dM)
-        self.t_prev = t
+        if not math.isfinite(tau):
+            self.servo.torque = before                      # keep the model's last good state
+            return self.reject('joint_states: the torque computed is not finite')
+        self.t_prev, self.ns_prev, self.answered = t, ns, (phi, dphi)
         self.ticks += 1
         out = self._out
         out.effort = array('d', (tau,))

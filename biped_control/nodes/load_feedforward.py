@@ -38,21 +38,22 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from ..model import COORDS
 from ..program import drive_servo_params, LoadProgram
 from ..servo import equivalent_input
-from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
+from .common import BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
 from .function_generator import (_ns_duration, grid_start, knots_ns, make_schedule,
-                                 PROGRAM_PARAMS, ProgramClock, switch_to)
+                                 PROGRAM_PARAMS, ProgramClock, switch_to, window_rule)
 
 SERVO_PARAMS = (
     ParameterSpec('bandwidth_hz', 5.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
                   '(2 pi f_n)^2, J the geometric mean of A[j, j] over the period', lo=0.1,
-                  hi=20.0),
+                  hi=20.0, read_only=True),
     ParameterSpec('frontal_bandwidth_hz', 1.0, 'bandwidth of the frontal (theta) drive (Hz)',
-                  lo=0.1, hi=20.0),
-    ParameterSpec('zeta', 0.8, 'servo damping ratio: kd = 2 zeta J 2 pi f_n', lo=0.1, hi=3.0),
-    ParameterSpec('tau_a', 0.03, 'pneumatic actuator lag time constant (s)', lo=0.001, hi=0.2),
+                  lo=0.1, hi=20.0, read_only=True),
+    ParameterSpec('zeta', 0.8, 'servo damping ratio: kd = 2 zeta J 2 pi f_n', lo=0.1, hi=3.0,
+                  read_only=True),
+    ParameterSpec('tau_a', 0.03, 'pneumatic actuator lag time constant (s)', lo=0.001, hi=0.2,
+                  read_only=True),
     ParameterSpec('tau_max', 0.0, 'torque saturation (N m); 0: 1.25 x the peak nominal load, '
-                  'at least 150 N m', lo=0.0, hi=5000.0),
+                  'at least 150 N m', lo=0.0, hi=5000.0, read_only=True),
 )
 
 
@@ -69,14 +70,14 @@ PARAMS = PROGRAM_PARAMS + SERVO_PARAMS
 class LoadFeedforward(BipedNode):
     """Publish K_j(t) and F_Lj(t) of the 8 drives for a window ahead of the clock."""
 
+    rules = (window_rule,)
+
     def __init__(self, **kwargs):
         """Declare the parameters, load the synergy and the servo model, start the timer."""
         super().__init__('load_feedforward', PARAMS, **kwargs)
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
-        if self.p['window'] < 2 * self.p['publish_period']:
-            raise ValueError('parameter window must be >= 2 publish_period')
-        self.synergy = Synergy.load(self.p['synergy_file'])
+        self.synergy = load_synergy(self.p['synergy_file'])
         self.loads = LoadProgram(self.synergy)
         self._programs = {}
         self.schedule, self.library = make_schedule(self)

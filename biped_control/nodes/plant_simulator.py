@@ -47,7 +47,11 @@ applied at the CoM of the body named in header.frame_id for ``push_duration``, f
 tick at or after header.stamp: a push stamped ahead is held until its time, so a scenario is
 deterministic whenever it was sent; a zero stamp means now).  Bad messages
 (unknown names, NaN or inf, mismatched lengths, unknown bodies) are rejected and counted.
-When the biped falls (Plant.fallen) it warns once and keeps stepping.
+When the biped falls (Plant.fallen) it warns once and keeps stepping.  When the simulation
+becomes unstable (Plant.instability: MuJoCo found NaN, inf or huge values and reset its
+state) it stops stepping, reports it (diagnostics ERROR, ``unstable`` in the result) and, with
+``exit_when_done``, ends with exit status 4.  Torques beyond ``limits.max_torque`` and pushes
+beyond ``limits.max_push_force`` (config/biped.yaml) are rejected and counted.
 
 Run: ``ros2 run biped_control plant_simulator --ros-args
 -p synergy_file:=out/synergy/level/synergy.npz``.
@@ -57,7 +61,6 @@ from __future__ import annotations
 
 from array import array
 import json
-import math
 from pathlib import Path
 import time
 
@@ -73,8 +76,8 @@ from sensor_msgs.msg import Imu, JointState
 
 from ..model import BipedModel, COORDS
 from ..plant import Plant, TRANSDUCER_ORDER
-from ..synergy import Synergy
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node, stamp_ns
+from ..params import load_limits
+from .common import BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, run_node, valid_stamp_ns
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz: the plant starts in its pose at phase 0',
@@ -107,6 +110,11 @@ PARAMS = (
                   'time pays one callback per /clock message)', lo=1, hi=1000),
 )
 
+#: Exit status of a run the simulation of which became unstable (run_node: the done future).
+UNSTABLE_STATUS = 4
+#: Pushes held for a later stamp, at most.
+MAX_PENDING_PUSHES = 100
+
 #: Wall time (s) between re-publications of tick 0 while lockstep waits for its first commands.
 KICK_PERIOD = 0.2
 
@@ -118,6 +126,7 @@ class PlantSimulator(BipedNode):
         """Declare the parameters, build the plant in the synergy's pose, start the timers."""
         super().__init__('plant_simulator', PARAMS, **kwargs)
         self.bm = BipedModel()
+        self.limits = load_limits()
         self.plant = Plant(self.bm)
         ts = self.plant.timestep
         period = self.p['control_period']
@@ -129,7 +138,7 @@ class PlantSimulator(BipedNode):
         self.period_ns = int(round(period * 1e9))
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
-        self.synergy = Synergy.load(self.p['synergy_file'])
+        self.synergy = load_synergy(self.p['synergy_file'])
         self.reset_info = info = self.plant.reset_from_synergy(self.synergy, t=0.0)
         self.index = {n: k for k, n in enumerate(COORDS)}
         self.tick = 0
@@ -141,7 +150,10 @@ class PlantSimulator(BipedNode):
         self.started = False                        # a full command set has arrived
         self.finished = False
         self.fell = False
-        self.counters.update(stale_commands=0, pushes=0, stalls=0)
+        self.unstable = None                        # why the simulation became unstable
+        self.answered: dict[str, float] = {}        # lockstep: the commands of the last step
+        self.counters.update(stale_commands=0, pushes=0, stalls=0, duplicate_commands=0,
+                             conflicting_commands=0, dropped_pushes=0)
         self._kick_tick = -1
         self._first_done = False
         self.pushes_due = []       # (stamp ns, body, force): pushes stamped ahead of the clock
@@ -256,6 +268,10 @@ class PlantSimulator(BipedNode):
         if self._wall_start is None:
             self._wall_start = time.perf_counter()
         self.plant.step(torques, self.n_sub)
+        why = self.plant.instability()
+        if why is not None:
+            self._stop_unstable(why)
+            return False
         self.applied = np.array(torques, dtype=float)
         self.tick += 1
         if not self.fell and self.plant.fallen():
@@ -264,6 +280,17 @@ class PlantSimulator(BipedNode):
                                       '(pelvis low or trunk tilted over 45 deg); '
                                       'still stepping')
         return True
+
+    def _stop_unstable(self, why: str) -> None:
+        """End the run: the simulation is void from this tick on (reported, not carried on)."""
+        self.unstable = f'simulation unstable at t = {self.sim_time:.3f} s: {why}'
+        self.finished = True
+        self._wall_end = time.perf_counter()
+        self.get_logger().error(f'{self.unstable}; stopped stepping')
+        if self.p['result_file']:
+            Path(self.p['result_file']).write_text(json.dumps(self.result(), indent=2))
+        if not self.done.done():
+            self.done.set_result(UNSTABLE_STATUS)
 
     def _on_first(self) -> None:
         """Publish tick 0 once the expected subscribers of /clock and joint_states matched."""
@@ -314,7 +341,9 @@ class PlantSimulator(BipedNode):
                 'tick_latency_s': self.latency_percentiles(),
                 'pushes': [{'t': t, 'body': b, 'force': f} for t, b, f in self.push_log],
                 'rejected_messages': self.counters['rejected_messages'],
-                'stale_commands': self.counters['stale_commands']}
+                'stale_commands': self.counters['stale_commands'],
+                'conflicting_commands': self.counters['conflicting_commands'],
+                'unstable': self.unstable}
 
     def latency_percentiles(self) -> dict:
         """Return the tick latency p50 and p99 (s) measured so far (None when no tick)."""
@@ -330,19 +359,30 @@ class PlantSimulator(BipedNode):
 
     # ------------------------------------------------------------------ input
     def on_command(self, msg: JointState) -> None:
-        """Take one servo's torque; in lockstep step once all 8 of the tick are in."""
+        """Take one servo's torque; in lockstep step once all 8 of the tick are in.
+
+        Rejected (counted): no or unknown drives, a drive twice, lengths that differ, NaN,
+        inf or a torque beyond ``limits.max_torque`` (config/biped.yaml), a bad stamp.  A
+        second command for a drive and tick already commanded is a duplicate (same torque)
+        or a conflict (another torque: a second publisher?); the first one counts.
+        """
         names = list(msg.name)
         if not names:
             return self.reject('joint_commands: no drive named')
         unknown = [n for n in names if n not in self.index]
         if unknown:
-            return self.reject(f'joint_commands: unknown drive(s) {unknown}')
+            return self.reject(f'joint_commands: unknown drive(s) {unknown[:3]}')
+        if len(set(names)) != len(names):
+            return self.reject('joint_commands: a drive named twice')
         if len(msg.effort) != len(names):
             return self.reject(f'joint_commands: {len(names)} names but {len(msg.effort)} '
                                'efforts')
-        if not all(math.isfinite(v) for v in msg.effort):
-            return self.reject('joint_commands: NaN or inf effort')
-        ns = stamp_ns(msg.header.stamp)
+        lim = self.limits.max_torque
+        if not all(-lim <= v <= lim for v in msg.effort):
+            return self.reject(f'joint_commands: NaN, inf or a torque beyond {lim:g} N m')
+        ns = valid_stamp_ns(msg.header.stamp)
+        if ns is None:
+            return self.reject('joint_commands: stamp before 0 or nanosec >= 1e9')
         sent = getattr(self, '_sent', None)
         if sent is not None and ns == sent[0]:     # tick latency: state out -> all 8 back
             sent[2].update(names)
@@ -357,30 +397,69 @@ class PlantSimulator(BipedNode):
                     continue
                 self.newest[k], self.newest_ns[k] = float(v), ns
             return
-        if ns != self.tick * self.period_ns:
+        now = self.tick * self.period_ns
+        if ns == now - self.period_ns and self.tick > 0:
+            self._compare(names, msg.effort, self.answered)   # the tick just stepped
+            return
+        if ns != now:
             self.counters['stale_commands'] += 1
             return
-        for n, v in zip(names, msg.effort):
-            self.pending[n] = float(v)
+        fresh = self._compare(names, msg.effort, self.pending)
+        for n, v in fresh:
+            self.pending[n] = v
         if len(self.pending) == len(COORDS) and not self.finished:
             tq = np.array([self.pending[n] for n in COORDS])
-            self.pending = {}
+            self.answered, self.pending = self.pending, {}
             self.started = True
             if self.advance(tq):
                 self.publish_tick()
 
+    def _compare(self, names, efforts, have: dict) -> list:
+        """Return the (drive, torque) not in ``have``; count duplicates and conflicts."""
+        fresh = []
+        for n, v in zip(names, efforts):
+            v = float(v)
+            old = have.get(n)
+            if old is None:
+                fresh.append((n, v))
+            elif old == v:
+                self.counters['duplicate_commands'] += 1
+            else:
+                self.counters['conflicting_commands'] += 1
+                self.get_logger().warning(
+                    f'joint_commands: two torques for {n} at one tick ({old:g}, {v:g} N m): '
+                    'a second publisher? the first one counts', throttle_duration_sec=1.0)
+        return fresh
+
     def on_push(self, msg: WrenchStamped) -> None:
-        """Apply the push's force to the named body for push_duration, from its stamp on."""
+        """Apply the push's force to the named body for push_duration, from its stamp on.
+
+        Rejected (counted): an unknown body, NaN or inf, a force beyond
+        ``limits.max_push_force`` (config/biped.yaml), a bad stamp, a stamp after the end of
+        the run; beyond MAX_PENDING_PUSHES held ahead, a push is dropped (``dropped_pushes``).
+        """
         body = msg.header.frame_id
         bid = mujoco.mj_name2id(self.plant.model, mujoco.mjtObj.mjOBJ_BODY, body)
         if bid <= 0:
-            return self.reject(f'push: no body {body!r} in the model')
+            return self.reject(f'push: no body {body[:40]!r} in the model')
         f = msg.wrench.force
         force = np.array([f.x, f.y, f.z], dtype=float)
         if not np.all(np.isfinite(force)):
             return self.reject('push: NaN or inf force')
-        ns = stamp_ns(msg.header.stamp)
+        lim = self.limits.max_push_force
+        if float(np.linalg.norm(force)) > lim:
+            return self.reject(f'push: {float(np.linalg.norm(force)):.3g} N, beyond the '
+                               f'limit of {lim:g} N')
+        ns = valid_stamp_ns(msg.header.stamp)
+        if ns is None:
+            return self.reject('push: stamp before 0 or nanosec >= 1e9')
+        d = self.p['duration']
+        if d > 0.0 and ns > int(round(d * 1e9)):
+            return self.reject(f'push: stamped t = {ns * 1e-9:.3f} s, after the end of the run')
         if ns > self.tick * self.period_ns:
+            if len(self.pushes_due) >= MAX_PENDING_PUSHES:
+                self.counters['dropped_pushes'] += 1
+                return
             self.pushes_due.append((ns, body, force))
             self.pushes_due.sort(key=lambda x: x[0])
             return

@@ -61,7 +61,9 @@ from ..synergy import Synergy
 from ..zmp import ZmpDynamics
 from ..transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
                           moments_from_forces, solve_increments, unloaded_transducers)
-from .common import BipedNode, ParameterSpec, QOS_CONTROL, run_node, stamp_ns
+from .common import (BipedNode, file_by_stamp, load_synergy, ParameterSpec, POSITION_LIMIT,
+                     QOS_CONTROL, RATE_LIMIT, run_node, stamp_ns, TickSequence,
+                     valid_stamp_ns, VALUE_LIMIT)
 from .function_generator import dominant, make_schedule, switch_to
 
 PARAMS = (
@@ -90,17 +92,29 @@ def stamp_seconds(msg) -> float:
 def check_joint_states(msg: JointState) -> tuple[np.ndarray, np.ndarray] | str:
     """Return (q, dq) in COORDS order from a joint state, or why it is rejected."""
     names = list(msg.name)
-    if len(names) != len(set(names)) or set(names) != set(COORDS):
-        unknown = sorted(set(names) - set(COORDS))
+    if len(names) != len(COORDS) or set(names) != set(COORDS):
+        unknown = sorted(set(names) - set(COORDS))[:3]
         return f'joint_states: names must be COORDS (unknown {unknown}, got {len(names)})'
     if len(msg.position) != len(names) or len(msg.velocity) != len(names):
         return 'joint_states: names, positions and velocities do not match'
+    if valid_stamp_ns(msg.header.stamp) is None:
+        return 'joint_states: stamp before 0 or nanosec >= 1e9'
     idx = [names.index(c) for c in COORDS]
     q = np.asarray(msg.position, float)[idx]
     dq = np.asarray(msg.velocity, float)[idx]
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-        return 'joint_states: NaN or inf'
+    if not (np.all(np.abs(q) <= POSITION_LIMIT) and np.all(np.abs(dq) <= RATE_LIMIT)):
+        return 'joint_states: NaN, inf or implausible angles or rates'
     return q, dq
+
+
+def count_sequence(node, ticks: TickSequence, ns: int) -> str:
+    """Classify tick ``ns`` with ``ticks``; count late, early and resynchronised ticks."""
+    kind = ticks.check(ns)
+    if kind in ('late', 'early'):
+        node.counters[f'{kind}_states'] += 1
+    node.counters['resyncs'] = ticks.resyncs
+    node.newest_ns = ticks.newest
+    return kind
 
 
 def other_sole_offsets(syn: Synergy, bm: BipedModel) -> np.ndarray:
@@ -161,7 +175,7 @@ class TransducerFeedback(BipedNode):
         super().__init__('transducer_feedback', PARAMS, **kwargs)
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
-        self.synergy = Synergy.load(self.p['synergy_file'])
+        self.synergy = load_synergy(self.p['synergy_file'])
         self.bm = BipedModel()
         self.schedule, self.library = make_schedule(self)
         self.switch_time = None
@@ -170,9 +184,13 @@ class TransducerFeedback(BipedNode):
         self.forces_at = {}        # sync: stamp ns -> the six forces of that tick
         self.waiting = {}          # sync: the tick waiting for its forces
         self.ticks = 0
+        self.sequence = TickSequence()
+        self.newest_ns = None      # the newest tick (gait commands stamped before it: late)
         self.unloaded: tuple = ()
         self.last = None
-        self.counters.update(forces_missing=0, singular=0)
+        self.counters.update(forces_missing=0, singular=0, late_states=0, early_states=0,
+                             resyncs=0, conflicting_forces=0, dropped_future=0,
+                             nonfinite_output=0)
         self.pub = self.create_publisher(JointState, 'transducer_feedback', QOS_CONTROL)
         self.create_subscription(JointState, 'foot_forces', self.on_forces, QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
@@ -191,18 +209,31 @@ class TransducerFeedback(BipedNode):
         """Keep the newest six pad forces (TRANSDUCER_ORDER, in effort); synced, by tick."""
         if list(msg.name) != list(TRANSDUCER_ORDER):
             return self.reject(f'foot_forces: names must be {list(TRANSDUCER_ORDER)}')
+        if len(msg.effort) != 6:
+            return self.reject(f'foot_forces: {len(msg.effort)} values, expected 6')
         f = np.asarray(msg.effort, float)
-        if f.shape != (6,):
-            return self.reject(f'foot_forces: {f.size} values, expected 6')
-        if not np.all(np.isfinite(f)):
-            return self.reject('foot_forces: NaN or inf')
+        if not np.all(np.abs(f) <= VALUE_LIMIT):
+            return self.reject('foot_forces: NaN, inf or implausible forces')
+        ns = valid_stamp_ns(msg.header.stamp)
+        if ns is None:
+            return self.reject('foot_forces: stamp before 0 or nanosec >= 1e9')
+        if not self.p['sync']:
+            self.forces = f
+            return
+        if self.newest_ns is not None and ns < self.newest_ns:
+            return                                  # a tick already computed
+        old = self.forces_at.get(ns)
+        if old is not None:
+            if not np.array_equal(old, f):
+                self.counters['conflicting_forces'] += 1      # keep the first
+            return
+        if not file_by_stamp(self.forces_at, ns, f, self.newest_ns):
+            self.counters['dropped_future'] += 1
+            return
         self.forces = f
-        if self.p['sync']:
-            ns = stamp_ns(msg.header.stamp)
-            self.forces_at[ns] = f
-            waiting = self.waiting.pop(ns, None)
-            if waiting is not None:
-                self.on_state(waiting)
+        waiting = self.waiting.pop(ns, None)
+        if waiting is not None:
+            self.on_state(waiting)
 
     def compute(self, t: float, forces: np.ndarray) -> tuple[str, list]:
         """Return (anchor, the seven FEEDBACK_FIELDS values) at clock time ``t``."""
@@ -226,9 +257,11 @@ class TransducerFeedback(BipedNode):
         checked = check_joint_states(msg)
         if isinstance(checked, str):
             return self.reject(checked)
+        ns = stamp_ns(msg.header.stamp)
+        if count_sequence(self, self.sequence, ns) in ('late', 'early'):
+            return
         forces = self.forces
         if self.p['sync']:
-            ns = stamp_ns(msg.header.stamp)
             if ns not in self.forces_at:
                 self.waiting = {ns: msg}          # computed when its forces arrive
                 return
@@ -243,6 +276,9 @@ class TransducerFeedback(BipedNode):
         except np.linalg.LinAlgError:
             self.counters['singular'] += 1
             return
+        if not np.all(np.isfinite(values)):        # never publish NaN or inf: "unloaded"
+            self.counters['nonfinite_output'] += 1
+            values = [0.0] * len(FEEDBACK_FIELDS)
         self.ticks += 1
         self.last = values
         self.pub.publish(feedback_message(values, msg.header.stamp))
