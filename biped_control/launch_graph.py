@@ -44,6 +44,22 @@ from .synergy import Synergy
 
 LEG_AND_TRUNK = COORDS   # one function generator and one servo per drive
 
+#: The keys of a graph file (another key, e.g. a misspelt ``durration``, is an error).
+GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'feedforward',
+              'compensation', 'bandwidth_hz', 'frontal_bandwidth_hz', 'out', 'bag',
+              'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
+              'stall_timeout')
+#: Wall time (s) without a tick after which a graph that has started counts as hung (the
+#: default of ``stall_timeout``); before the first step the limit is four times as long.
+STALL_TIMEOUT_S = 30.0
+
+
+def _unknown_keys(d: dict, allowed, where: str) -> None:
+    extra = sorted(str(k) for k in d if k not in allowed)
+    if extra:
+        raise ConfigError(f'{where}: unknown key(s) {", ".join(extra)} (known: '
+                          f'{", ".join(allowed)})')
+
 
 def load_graph_config(path: str | None) -> dict:
     """Read and validate the graph file; errors name the key."""
@@ -52,6 +68,10 @@ def load_graph_config(path: str | None) -> dict:
     data = load_yaml(p)
     try:
         g = get(data, 'graph', '', 'map')
+        extra = sorted(str(k) for k in data if k != 'graph')
+        if extra:
+            raise ConfigError(f'unknown top-level key(s) {", ".join(extra)}')
+        _unknown_keys(g, GRAPH_KEYS, 'graph')
         cfg = {
             'synergy_file': get(g, 'synergy_file', 'graph', 'str'),
             'mode': get(g, 'mode', 'graph', 'str'),
@@ -65,6 +85,8 @@ def load_graph_config(path: str | None) -> dict:
             'out': get(g, 'out', 'graph', 'str'),
             'bag': get(g, 'bag', 'graph', 'bool'),
             'clock_period': get(g, 'clock_period', 'graph', lo=0.0, hi=0.05, default=0.02),
+            'stall_timeout': get(g, 'stall_timeout', 'graph', lo=1.0, hi=3600.0,
+                                 default=STALL_TIMEOUT_S),
             'push': None,
             'gait_change': None,
             'synergy_library': [str(x) for x in get(g, 'synergy_library', 'graph', 'list',
@@ -73,6 +95,8 @@ def load_graph_config(path: str | None) -> dict:
         change = g.get('gait_change')
         if change is not None:
             gp = 'graph.gait_change'
+            get(g, 'gait_change', 'graph', 'map')
+            _unknown_keys(change, ('t', 'S', 'T'), gp)
             cfg['gait_change'] = {'t': get(change, 't', gp, lo=0.0, hi=1e6),
                                   'S': get(change, 'S', gp, lo=0.0, lo_open=True, hi=5.0),
                                   'T': get(change, 'T', gp, lo=0.0, lo_open=True, hi=20.0)}
@@ -81,6 +105,8 @@ def load_graph_config(path: str | None) -> dict:
         push = g.get('push')
         if push is not None:
             pp = 'graph.push'
+            get(g, 'push', 'graph', 'map')
+            _unknown_keys(push, ('t', 'body', 'force'), pp)
             force = get(push, 'force', pp, 'list')
             if len(force) != 3 or not all(isinstance(f, (int, float)) and math.isfinite(f)
                                           for f in force):
@@ -245,6 +271,7 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
     from rclpy.executors import ExternalShutdownException
 
     from .nodes.common import make_executor
+    from .nodes.plant_simulator import UNSTABLE_STATUS
     procs = []
     env = dict(os.environ)
     plan = node_plan(cfg)
@@ -285,7 +312,8 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
         log(f'launch_graph: {len(procs)} processes started')
         t0 = last = time.monotonic()
         limit = cfg['duration'] * 50 + 60 if cfg['duration'] else math.inf
-        while time.monotonic() - t0 < limit and rclpy.ok():
+        watch = ProgressWatch(cfg.get('stall_timeout', STALL_TIMEOUT_S))
+        while rclpy.ok():
             ex.spin_once(timeout_sec=0.05)
             for name, p in procs:
                 rc = p.poll()
@@ -295,23 +323,34 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                     log('launch_graph: the plant reached the end of the scenario'
                         + (' (fallen)' if rc == 3 else ''))
                     res['status'] = 0 if rc == 0 else 1
+                    if rc == 3:
+                        res['reason'] = 'the biped fell'
+                elif name == 'plant_simulator' and rc == UNSTABLE_STATUS:
+                    res['reason'] = 'the simulation became unstable (see the plant\'s result)'
+                    log(f"launch_graph: {res['reason']}; stopping the rest")
                 else:
                     log(f'launch_graph: {name} died (exit status {rc}); stopping the rest')
                     res['died'] = name
+                    res['reason'] = f'{name} died (exit status {rc})'
+                return res
+            d = scenario.diagnostics.get('plant_simulator', {})
+            why = watch.check(_number(d.get('ticks')) if d else None)
+            if why is None and time.monotonic() - t0 > limit:
+                why = f'time-out: the run took longer than {limit:g} s of wall time'
+            if why is not None:
+                log(f'launch_graph: {why}; stopping every node')
+                res['reason'] = why
                 return res
             if time.monotonic() - last > 2.0:
                 last = time.monotonic()
-                d = scenario.diagnostics.get('plant_simulator', {})
                 if d:
-                    log(f"  t = {float(d.get('sim_time', 0)):.2f} s sim, {d.get('ticks')} "
-                        'ticks')
-        if not rclpy.ok():
-            raise KeyboardInterrupt
-        res['status'] = 0
-        return res
+                    log(f"  t = {_number(d.get('sim_time')) or 0.0:.2f} s sim, "
+                        f"{d.get('ticks')} ticks")
+        raise KeyboardInterrupt
     except (KeyboardInterrupt, ExternalShutdownException):
         log('launch_graph: interrupted; stopping every node')
         res['status'] = 130
+        res['reason'] = 'interrupted'
         return res
     finally:
         for _, p in procs:
@@ -325,22 +364,79 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
-        res['switch_times'] = {n: float(d['switch_time'])
-                               for n, d in scenario.diagnostics.items()
-                               if d.get('switch_time') not in (None, 'None')} \
-            if nodes else {}
-        if result_file is not None and Path(result_file).exists():
-            res.update(json.loads(Path(result_file).read_text()))
         for n in nodes:
             if hasattr(n, 'bag'):
-                n.bag.close()
+                n.bag.close()             # first: the bag's metadata, whatever follows
+        res['switch_times'] = _switch_times(scenario.diagnostics) if nodes else {}
+        if result_file is not None and Path(result_file).exists():
+            try:
+                plant = json.loads(Path(result_file).read_text())
+                res.update({k: v for k, v in plant.items() if k != 'status'})
+                if plant.get('unstable'):
+                    res['reason'] = plant['unstable']
+            except (OSError, ValueError) as exc:
+                res['reason'] = f"{res.get('reason', '')}; unreadable plant result ({exc})"
+        for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
 
 
-def _cdr_stamp_ns(data: bytes) -> int:
-    """Return the header stamp (ns) of a serialized message whose first field is a Header."""
-    sec, nsec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+def _number(v) -> float | None:
+    """Return a diagnostics value as a finite float, or None (a non-numeric value)."""
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _switch_times(diagnostics: dict) -> dict:
+    """Return {node: switch time} from the nodes' diagnostics (non-numeric values skipped)."""
+    out = {}
+    for n, d in diagnostics.items():
+        x = _number(d.get('switch_time'))
+        if x is not None:
+            out[n] = x
+    return out
+
+
+class ProgressWatch:
+    """Tell a hung graph: no first tick within STARTUP_S, or no new tick for ``stall_s``."""
+
+    def __init__(self, stall_s: float, startup_s: float | None = None):
+        """Start the clock now (wall, monotonic); start-up: 4 ``stall_s`` unless given."""
+        self.stall_s = float(stall_s)
+        self.startup_s = 4.0 * self.stall_s if startup_s is None else float(startup_s)
+        self.t_start = self.t_last = time.monotonic()
+        self.ticks = None
+
+    def check(self, ticks) -> str | None:
+        """Feed the newest tick count (None: unknown yet); return why the graph is hung."""
+        now = time.monotonic()
+        if ticks is not None and ticks != self.ticks:
+            self.ticks, self.t_last = ticks, now
+            return None
+        if not self.ticks:
+            if now - self.t_start > self.startup_s:
+                return f'no progress: the plant made no tick within {self.startup_s:g} s'
+            return None
+        if now - self.t_last > self.stall_s:
+            return (f'no progress: no tick for {self.stall_s:g} s at tick {int(self.ticks)} '
+                    '(a node stopped, or a message it waits for never came)')
+        return None
+
+
+def _cdr_stamp_ns(data: bytes) -> int | None:
+    """Return the header stamp (ns) of a serialized message whose first field is a Header.
+
+    None for a stamp before 0 or with nanosec >= 1e9 (a bag's time is an unsigned integer).
+    """
+    try:
+        sec, nsec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    except (struct.error, IndexError):
+        return None
+    if sec < 0 or nsec >= 1_000_000_000:
+        return None
     return sec * 1_000_000_000 + nsec
 
 
@@ -364,7 +460,9 @@ def make_recorder(context_kwargs: dict, bag_path: Path):
     for topic, ty in RECORDED.items():
         def cb(data, topic=topic, stamped=ty in STAMPED):
             if stamped:
-                node.newest_ns = _cdr_stamp_ns(data)
+                ns = _cdr_stamp_ns(data)
+                if ns is not None:      # a bad stamp (before 0): the newest good one
+                    node.newest_ns = ns
             node.bag.write(topic, node.newest_ns, data)
         pkg, _, name = ty.split('/')
         msg_type = getattr(importlib.import_module(f'{pkg}.msg'), name)
@@ -380,6 +478,7 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
     from rclpy.clock import Clock, ClockType
     from rclpy.executors import ExternalShutdownException
     from rclpy.parameter import Parameter
+    from rclpy.task import Future
 
     from .nodes.common import make_executor, spin_until
     rclpy.init()
@@ -405,25 +504,49 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
             log(f'  t = {plant.sim_time:.2f} s sim, {plant.tick} ticks'
                 + (f', {plant.sim_time / w:.2f}x real time' if w else ''))
 
-        nodes[-1].create_timer(2.0, progress, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        nodes[-1].create_timer(2.0, progress, clock=wall_clock)
+        stop = Future()
+        plant.done.add_done_callback(lambda f: stop.done() or stop.set_result('done'))
+        watch = ProgressWatch(cfg.get('stall_timeout', STALL_TIMEOUT_S))
+
+        def check():
+            why = watch.check(plant.tick if plant._first_done else None)
+            if why is not None and not stop.done():
+                missing = sorted(set(COORDS) - set(plant.pending))
+                stop.set_result(f'{why}; at t = {plant.sim_time:.3f} s the plant waits for '
+                                f'commands from {missing}')
+        nodes[-1].create_timer(0.5, check, clock=wall_clock)
         try:
-            spin_until(ex, plant.done)
+            spin_until(ex, stop)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
-        interrupted = not plant.done.done()
+        interrupted = not stop.done()
         if interrupted:
             log('launch_graph: interrupted; stopping every node')
         wall = time.perf_counter() - t_wall
-        return {**plant.result(), 'launch_wall_s': wall, 'mode': 'composed',
-                'status': 130 if interrupted else (1 if plant.fell else 0),
-                'timing': cfg['timing'],
-                'switch_times': {n.get_name(): n.switch_time for n in nodes
-                                 if getattr(n, 'switch_time', None) is not None},
-                'executor': type(ex).__name__}
+        res = {**plant.result(), 'launch_wall_s': wall, 'mode': 'composed',
+               'timing': cfg['timing'],
+               'switch_times': {n.get_name(): n.switch_time for n in nodes
+                                if getattr(n, 'switch_time', None) is not None},
+               'executor': type(ex).__name__}
+        if interrupted:
+            res.update(status=130, reason='interrupted')
+        elif stop.result() != 'done':
+            res.update(status=1, reason=stop.result())
+            log(f'launch_graph: {stop.result()}')
+        elif plant.unstable:
+            res.update(status=1, reason=plant.unstable)
+        else:
+            res['status'] = 1 if plant.fell else 0
+            if plant.fell:
+                res['reason'] = 'the biped fell'
+        return res
     finally:
         for n in nodes:
             if hasattr(n, 'bag'):
                 n.bag.close()
+        for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
 
@@ -468,8 +591,82 @@ def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
     return res
 
 
+def check_graph(cfg: dict) -> None:
+    """Check what the graph file names: files, the time step, the push, the gait change.
+
+    Raises ValueError (ConfigError) naming the key: a synergy file that is missing, corrupt
+    or holds NaN (nodes.common.load_synergy), a control_period that is no multiple of the
+    model time step, a push on a body the model lacks or beyond ``limits.max_push_force``, a
+    gait change to an (S, T) that no synergy of the library has.
+    """
+    import mujoco
+
+    from .model import BipedModel
+    from .nodes.common import load_synergy
+    from .params import load_limits
+    syns = [load_synergy(cfg['synergy_file'])] + [load_synergy(p)
+                                                  for p in cfg['synergy_library']]
+    bm = BipedModel()
+    ts = float(bm.model.opt.timestep)
+    ratio = cfg['control_period'] / ts
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
+        raise ConfigError(f"graph.control_period: {cfg['control_period']} s must be an "
+                          f'integer multiple of the model timestep {ts} s')
+    pu = cfg.get('push')
+    if pu:
+        if mujoco.mj_name2id(bm.model, mujoco.mjtObj.mjOBJ_BODY, pu['body']) <= 0:
+            raise ConfigError(f"graph.push.body: the model has no body {pu['body']!r}")
+        lim = load_limits().max_push_force
+        if float(np.linalg.norm(pu['force'])) > lim:
+            raise ConfigError(f'graph.push.force: beyond limits.max_push_force = {lim:g} N '
+                              '(config/biped.yaml)')
+    gc = cfg.get('gait_change')
+    if gc and not any(abs(s.meta['S'] - gc['S']) < 1e-6 and abs(s.meta['T'] - gc['T']) < 1e-6
+                      for s in syns):
+        have = ', '.join(f"(S={s.meta['S']:g}, T={s.meta['T']:g})" for s in syns)
+        raise ConfigError(f"graph.gait_change: no synergy for S={gc['S']:g}, T={gc['T']:g} "
+                          f'in synergy_file and synergy_library (have {have})')
+
+
+def run_folder(out: str) -> Path:
+    """Make and return a new run folder ``out/<time>`` (``-2``, ``-3`` ... when it exists)."""
+    base = Path(out)
+    if base.exists() and not base.is_dir():
+        raise ConfigError(f'graph.out: {base} exists and is not a directory')
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    for k in range(1, 1000):
+        folder = base / (stamp if k == 1 else f'{stamp}-{k}')
+        try:
+            folder.mkdir(parents=True)
+            return folder
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise ConfigError(f'graph.out: cannot make {folder}: {exc.strerror}') from None
+    raise ConfigError(f'graph.out: no free run folder name in {base}')  # pragma: no cover
+
+
+def write_summary(out: Path, res: dict) -> None:
+    """Write ``summary.json`` (every run, whatever its end: ``status`` and ``reason``)."""
+    (out / 'summary.json').write_text(json.dumps(res, indent=2, default=_json_default))
+
+
+def _json_default(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return str(v)
+
+
 def main(argv=None) -> int:
-    """Run the graph; exit 0 when the scenario ran to its end upright, else non-zero."""
+    """Run the graph; exit 0 when the scenario ran to its end upright, else non-zero.
+
+    Exit status: 0 upright at the end; 1 fallen, a node died, the simulation became unstable
+    or the graph made no progress (``stall_timeout``, 30 s without a tick; 120 s to the first
+    tick); 2 a bad graph file, synergy file or parameter (one line, no traceback); 130
+    interrupted.  ``summary.json`` is written in every case once the run folder exists, with
+    ``status`` and, unless the walk ended upright, ``reason``.
+    """
     ap = argparse.ArgumentParser(prog='launch_graph', description=__doc__.splitlines()[0])
     ap.add_argument('--config', default=None, help='graph file (default config/graph.yaml)')
     ap.add_argument('--mode', choices=('composed', 'processes'), default=None)
@@ -477,43 +674,61 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         cfg = load_graph_config(a.config)
+        if a.mode:
+            cfg['mode'] = a.mode
+        if a.duration is not None:
+            if not (math.isfinite(a.duration) and 0.0 <= a.duration <= 3600.0):
+                raise ConfigError(f'--duration: must be in [0, 3600] s, got {a.duration}')
+            cfg['duration'] = a.duration
+        check_graph(cfg)
+    except ValueError as exc:        # ConfigError, or a synergy file that is not one
+        hint = '' if isinstance(exc, ConfigError) else ' (make it with synthesize_gait)'
+        print(f'launch_graph: error: {exc}{hint}', file=sys.stderr)
+        return 2
+    syn = Synergy.load(cfg['synergy_file'])
+    if cfg['steps']:
+        cfg['duration'] = cfg['steps'] * syn.period / 2      # a step is half a period
+    try:
+        out = run_folder(cfg['out'])
     except ConfigError as exc:
         print(f'launch_graph: error: {exc}', file=sys.stderr)
         return 2
-    if a.mode:
-        cfg['mode'] = a.mode
-    if a.duration is not None:
-        cfg['duration'] = a.duration
-    try:
-        syn = Synergy.load(cfg['synergy_file'])
-        for path in cfg['synergy_library']:
-            Synergy.load(path)
-    except ValueError as exc:
-        print(f'launch_graph: error: {exc} (make it with synthesize_gait)', file=sys.stderr)
-        return 2
-    if cfg['steps']:
-        cfg['duration'] = cfg['steps'] * syn.period / 2      # a step is half a period
-    out = Path(cfg['out']) / time.strftime('%Y%m%d-%H%M%S')
-    out.mkdir(parents=True, exist_ok=True)
     bag = out / 'bag' if cfg['bag'] else None
+    res = {'status': 1, 'config': cfg}
     try:
-        if cfg['mode'] == 'processes':
-            res = run_processes(cfg, bag_path=bag, result_file=out / 'plant_result.json')
+        try:
+            if cfg['mode'] == 'processes':
+                res = run_processes(cfg, bag_path=bag, result_file=out / 'plant_result.json')
+            else:
+                res = run_composed(cfg, bag_path=bag)
+        except KeyboardInterrupt:
+            res.update(status=130, reason='interrupted')
+            print('launch_graph: interrupted', file=sys.stderr)
+            return 130
+        except (ValueError, OSError) as exc:     # a node refused its parameters or a file
+            res.update(status=2, reason=str(exc))
+            print(f'launch_graph: error: {exc}', file=sys.stderr)
+            return 2
+        except Exception as exc:   # noqa: B902 - whatever it is: one line, and the summary
+            res.update(status=1, reason=f'{type(exc).__name__}: {exc}')
+            print(f"launch_graph: error: {res['reason']}", file=sys.stderr)
+            return 1
+        res['config'] = cfg
+        if bag is not None and bag.exists() and res['status'] != 130 and res.get('ticks'):
+            try:
+                summarize(cfg, res, bag, out)
+            except Exception as exc:   # noqa: B902 - the run's figures are extras
+                res['summary_error'] = f'{type(exc).__name__}: {exc}'
+        if res['status'] != 130 and res.get('real_time_factor') and res['status'] == 0:
+            print(f"launch_graph: {res['sim_time']:.2f} s walked in {res['wall_s']:.1f} s "
+                  f"({res['real_time_factor']:.2f}x real time), fallen = {res['fallen']} -> "
+                  f'{out}')
         else:
-            res = run_composed(cfg, bag_path=bag)
-    except KeyboardInterrupt:
-        print('launch_graph: interrupted', file=sys.stderr)
-        return 130
-    res['config'] = cfg
-    if bag is not None and bag.exists() and res['status'] != 130:
-        summarize(cfg, res, bag, out)
-    (out / 'summary.json').write_text(json.dumps(res, indent=2, default=float))
-    if res['status'] != 130 and res.get('real_time_factor'):
-        print(f"launch_graph: {res['sim_time']:.2f} s walked in {res['wall_s']:.1f} s "
-              f"({res['real_time_factor']:.2f}x real time), fallen = {res['fallen']} -> {out}")
-    else:
-        print(f"launch_graph: stopped (status {res['status']}) -> {out}")
-    return res['status']
+            why = f": {res['reason']}" if res.get('reason') else ''
+            print(f"launch_graph: stopped (status {res['status']}){why} -> {out}")
+        return res['status']
+    finally:
+        write_summary(out, res)
 
 
 if __name__ == '__main__':

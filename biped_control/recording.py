@@ -57,8 +57,8 @@ class BagWriter:
         self.count = 0
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
-        """Append one serialized message received at ``stamp_ns`` (sim time, ns)."""
-        self.writer.write(self.conn[topic], int(stamp_ns), data)
+        """Append one serialized message received at ``stamp_ns`` (sim time, ns; clamped to 0)."""
+        self.writer.write(self.conn[topic], min(max(int(stamp_ns), 0), 2 ** 63 - 1), data)
         self.count += 1
 
     def close(self) -> None:

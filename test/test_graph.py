@@ -15,6 +15,7 @@
 """The whole graph of Fig. 18 in lock-step: walks, tracks, repeats; K_j matters; dead nodes."""
 
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
@@ -59,6 +60,58 @@ def level09_file(tmp_path_factory):
 def _child_env():
     """Return the environment of a launcher child: a DDS domain of its own."""
     return dict(os.environ, ROS_DOMAIN_ID=str((int(os.environ['ROS_DOMAIN_ID']) + 50) % 101 + 1))
+
+
+def _descendants(pid: int) -> list:
+    """Return the PIDs of every descendant of ``pid`` (from the parent PIDs in /proc)."""
+    parent = {}
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        parent[int(stat.parent.name)] = int(fields[1])
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop(0)
+        kids = [c for c, pp in parent.items() if pp == p]
+        out += kids
+        todo += kids
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()
+    except OSError:
+        return ''
+
+
+def _own_child(pid: int, text: str, timeout: float = 60.0):
+    """Return the PID of our launcher ``pid``'s descendant whose command line has ``text``.
+
+    By PID, never by name: another graph on this machine has processes of the same name.
+    """
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for c in _descendants(pid):
+            if text in _cmdline(c):
+                return c
+        time.sleep(0.5)
+    return None
+
+
+def _alive(pids) -> list:
+    """Return those of ``pids`` still running (not zombies)."""
+    left = []
+    for p in pids:
+        try:
+            state = Path(f'/proc/{p}/stat').read_text().rsplit(')', 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        if state != 'Z':
+            left.append(p)
+    return left
 
 
 def _cfg(level_file, tmp_path, **kw):
@@ -120,15 +173,10 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
                           str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=env)
     try:
-        victim = None
-        end = time.monotonic() + 60
-        while victim is None and time.monotonic() < end:
-            out = subprocess.run(['pgrep', '-f', '__node:=servo_l_knee'], capture_output=True,
-                                 text=True).stdout.split()
-            victim = int(out[0]) if out else None
-            time.sleep(0.5)
+        victim = _own_child(p.pid, '__node:=servo_l_knee')
         assert victim, 'the servo process never started'
         time.sleep(3.0)
+        children = _descendants(p.pid)
         os.kill(victim, signal.SIGKILL)
         text, _ = p.communicate(timeout=60)
     finally:
@@ -136,8 +184,8 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
             p.kill()
     assert p.returncode == 1
     assert 'servo_l_knee died' in text
-    left = subprocess.run(['pgrep', '-f', f'biped_control.nodes.*{level_file}'],
-                          capture_output=True, text=True).stdout.split()
+    assert len(children) >= 17
+    left = _alive(children)
     assert not left, f'processes left running: {left}'
 
 
@@ -206,11 +254,9 @@ def test_ctrl_c_stops_every_process(level_file, tmp_path):
                           str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=_child_env())
     try:
-        end = time.monotonic() + 60
-        while time.monotonic() < end and not subprocess.run(
-                ['pgrep', '-f', '__node:=servo_frontal'], capture_output=True).stdout:
-            time.sleep(0.5)
+        assert _own_child(p.pid, '__node:=servo_frontal'), 'the servo process never started'
         time.sleep(3.0)
+        children = _descendants(p.pid)
         p.send_signal(signal.SIGINT)
         text, _ = p.communicate(timeout=60)
     finally:
@@ -218,8 +264,8 @@ def test_ctrl_c_stops_every_process(level_file, tmp_path):
             p.kill()
     assert p.returncode == 130, text[-2000:]
     assert 'interrupted' in text and 'Traceback' not in text, text[-2000:]
-    left = subprocess.run(['pgrep', '-f', f'biped_control.nodes.*{level_file}'],
-                          capture_output=True, text=True).stdout.split()
+    assert len(children) >= 17
+    left = _alive(children)
     assert not left, f'processes left running: {left}'
 
 
