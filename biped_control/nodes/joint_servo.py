@@ -67,6 +67,8 @@ PARAMS = (
 #: really jumped), make the servo follow the new sequence.
 MAX_GAP = 10
 RESYNC = 5
+_N8 = len(COORDS)
+_COORD_SET = frozenset(COORDS)
 #: Program windows a servo holds per stream (the newest that covers a tick is used).
 WINDOWS = 4
 
@@ -187,6 +189,8 @@ class JointServo(BipedNode):
                        f'velocities, expected {n}'
             if p.time_from_start.sec < 0 or p.time_from_start.nanosec >= 1_000_000_000:
                 return 'a point has a negative time_from_start or nanosec >= 1e9'
+            if not (bounded(p.positions, POSITION_LIMIT) and bounded(p.velocities, RATE_LIMIT)):
+                return 'NaN, inf or implausible values (|q| > 100 rad or |dq| > 1e4 rad/s)'
         return None
 
     def _accept(self, what: str, store: WindowStore, msg: JointTrajectory, column: int,
@@ -219,10 +223,11 @@ class JointServo(BipedNode):
         """Keep the newest compensating moment of this drive (and, synced, by its tick)."""
         names = list(msg.name)
         if len(msg.effort) != len(names) or self.joint not in names \
-                or names.count(self.joint) != 1:
-            return self.reject('compensation: names and efforts do not match this drive')
+                or len(set(names)) != len(names) or not _COORD_SET.issuperset(names):
+            return self.reject('compensation: names (drives, each once) and efforts do not '
+                               'match')
         v = msg.effort[names.index(self.joint)]
-        if not -VALUE_LIMIT <= v <= VALUE_LIMIT:
+        if not bounded(msg.effort, VALUE_LIMIT):       # any drive's: a corrupt message
             return self.reject('compensation: NaN, inf or implausible dM')
         ns = valid_stamp_ns(msg.header.stamp)
         if ns is None:
@@ -293,12 +298,16 @@ class JointServo(BipedNode):
         """
         names = msg.name
         n = len(names)
-        if self.joint not in names or len(msg.position) != n or len(msg.velocity) != n:
-            return self.reject('joint_states: names, positions and velocities do not match')
+        if n != _N8 or len(msg.position) != n or len(msg.velocity) != n \
+                or not _COORD_SET.issuperset(names):
+            return self.reject('joint_states: names (the 8 drives), positions and velocities '
+                               'do not match')
         i = names.index(self.joint)
         phi, dphi = msg.position[i], msg.velocity[i]
-        if not (-POSITION_LIMIT <= phi <= POSITION_LIMIT and -RATE_LIMIT <= dphi <= RATE_LIMIT):
-            return self.reject('joint_states: NaN, inf or implausible angle or rate')
+        if not (bounded(msg.position, POSITION_LIMIT) and bounded(msg.velocity, RATE_LIMIT)) \
+                or names.count(self.joint) != 1:        # the whole state: one corrupt tick
+            return self.reject('joint_states: NaN, inf, implausible angles or rates, or the '
+                               'drive named twice')
         stamp = msg.header.stamp
         ns = valid_stamp_ns(stamp)
         if ns is None:
