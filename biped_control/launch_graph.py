@@ -511,7 +511,8 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
         watch = ProgressWatch(cfg.get('stall_timeout', STALL_TIMEOUT_S))
 
         def check():
-            why = watch.check(plant.tick if plant._first_done else None)
+            # tick 0 published counts as progress: from then on the servos must answer
+            why = watch.check(plant.tick + 1 if plant._first_done else None)
             if why is not None and not stop.done():
                 missing = sorted(set(COORDS) - set(plant.pending))
                 stop.set_result(f'{why}; at t = {plant.sim_time:.3f} s the plant waits for '
