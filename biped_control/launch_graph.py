@@ -50,8 +50,10 @@ GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'f
               'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
               'stall_timeout')
 #: Wall time (s) without a tick after which a graph that has started counts as hung (the
-#: default of ``stall_timeout``); before the first step the limit is four times as long.
+#: default of ``stall_timeout``).  Before the plant's first tick the limit is STARTUP_S or
+#: four stall_timeouts, whichever is longer (18 processes take 10 s to start on 2 busy cores).
 STALL_TIMEOUT_S = 30.0
+STARTUP_S = 60.0
 
 
 def _unknown_keys(d: dict, allowed, where: str) -> None:
@@ -334,7 +336,9 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                     res['reason'] = f'{name} died (exit status {rc})'
                 return res
             d = scenario.diagnostics.get('plant_simulator', {})
-            why = watch.check(_number(d.get('ticks')) if d else None)
+            ticks = _number(d.get('ticks'))       # tick 0 published counts as progress
+            why = watch.check(ticks + 1 if ticks is not None and d.get('started') == 'True'
+                              else None)
             if why is None and time.monotonic() - t0 > limit:
                 why = f'time-out: the run took longer than {limit:g} s of wall time'
             if why is not None:
@@ -357,6 +361,7 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
             if p.poll() is None:
                 p.send_signal(signal.SIGTERM)     # a node ends its spin; one still importing
                 # its modules just ends (SIGINT would print a KeyboardInterrupt traceback)
+                p.send_signal(signal.SIGCONT)     # a stopped one (SIGSTOP) can handle it
         deadline = time.monotonic() + 5.0
         for _, p in procs:
             try:
@@ -404,9 +409,10 @@ class ProgressWatch:
     """Tell a hung graph: no first tick within STARTUP_S, or no new tick for ``stall_s``."""
 
     def __init__(self, stall_s: float, startup_s: float | None = None):
-        """Start the clock now (wall, monotonic); start-up: 4 ``stall_s`` unless given."""
+        """Start the clock now (wall, monotonic); start-up: STARTUP_S or 4 ``stall_s``."""
         self.stall_s = float(stall_s)
-        self.startup_s = 4.0 * self.stall_s if startup_s is None else float(startup_s)
+        self.startup_s = max(STARTUP_S, 4.0 * self.stall_s) if startup_s is None \
+            else float(startup_s)
         self.t_start = self.t_last = time.monotonic()
         self.ticks = None
 
@@ -664,9 +670,9 @@ def main(argv=None) -> int:
 
     Exit status: 0 upright at the end; 1 fallen, a node died, the simulation became unstable
     or the graph made no progress (``stall_timeout``, 30 s without a tick; 120 s to the first
-    tick); 2 a bad graph file, synergy file or parameter (one line, no traceback); 130
-    interrupted.  ``summary.json`` is written in every case once the run folder exists, with
-    ``status`` and, unless the walk ended upright, ``reason``.
+    tick: ProgressWatch); 2 a bad graph file, synergy file or parameter (one line, no
+    traceback); 130 interrupted.  ``summary.json`` is written in every case once the run
+    folder exists, with ``status`` and, unless the walk ended upright, ``reason``.
     """
     ap = argparse.ArgumentParser(prog='launch_graph', description=__doc__.splitlines()[0])
     ap.add_argument('--config', default=None, help='graph file (default config/graph.yaml)')

@@ -19,6 +19,7 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -187,6 +188,57 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
     assert len(children) >= 17
     left = _alive(children)
     assert not left, f'processes left running: {left}'
+
+
+def test_a_stopped_node_is_reported_as_a_hang_not_a_success(level_file, tmp_path):
+    """Processes mode: a servo stopped for good (SIGSTOP) ends the run with exit 1 and the
+    reason in summary.json after stall_timeout, not with exit 0 after 50 x duration."""
+    import json
+
+    import yaml
+    g = _cfg(level_file, tmp_path, duration=600.0, mode='processes', bag=True,
+             stall_timeout=2.0)
+    g['synergy_file'] = str(level_file)
+    path = tmp_path / 'graph.yaml'
+    path.write_text(yaml.safe_dump({'graph': g}))
+    p = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+                          str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         env=dict(_child_env(), PYTHONUNBUFFERED='1'))
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(p.stdout.readline, '')))
+    reader.start()
+    victim = None
+    try:
+        victim = _own_child(p.pid, '__node:=servo_r_hip_pitch')
+        assert victim, 'the servo process never started'
+        end = time.monotonic() + 60               # until the launcher reports ticks walked
+        while time.monotonic() < end and p.poll() is None and not any(
+                ' sim, ' in ln and not ln.rstrip().endswith(' 0 ticks') for ln in lines):
+            time.sleep(0.2)
+        assert p.poll() is None, ''.join(lines)[-2000:]
+        children = _descendants(p.pid)
+        os.kill(victim, signal.SIGSTOP)
+        t_stop = time.monotonic()
+        p.wait(timeout=60)
+        took = time.monotonic() - t_stop
+        reader.join(timeout=10)
+        text = ''.join(lines)
+    finally:
+        if victim:
+            try:
+                os.kill(victim, signal.SIGCONT)
+            except OSError:
+                pass
+        if p.poll() is None:
+            p.kill()
+    assert took < 2.0 + 10.0, took         # stall_timeout, then at most 10 s to stop
+    assert p.returncode == 1, text[-2000:]
+    assert 'no progress' in text and 'Traceback' not in text, text[-2000:]
+    res = json.loads(next(tmp_path.glob('*/summary.json')).read_text())
+    assert res['status'] == 1 and 'no progress' in res['reason']
+    assert next(tmp_path.glob('*/bag/metadata.yaml'))
+    time.sleep(0.5)
+    assert not _alive(children), 'processes left running'
 
 
 def test_S_changed_while_walking(level_file, level09_file, tmp_path):
