@@ -519,3 +519,31 @@ def test_tick_sequence_and_stamps():
             self.sec, self.nanosec = sec, nanosec
     assert valid_stamp_ns(T(1, 5)) == 1_000_000_005
     assert valid_stamp_ns(T(-1, 5)) is None and valid_stamp_ns(T(0, 10 ** 9)) is None
+
+
+def test_a_failing_callback_is_counted_not_fatal(rclpy_context, synergy_file, spin_until):
+    """Through DDS: an exception in a subscription callback is counted; the node goes on."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from biped_control.nodes.common import QOS_CONTROL
+    sv = JointServo(context=rclpy_context, parameter_overrides=[
+        Parameter('synergy_file', value=str(synergy_file)), Parameter('joint', value='l_knee')])
+    boom = []
+
+    def explode(msg):
+        boom.append(msg)
+        raise RuntimeError('a bug the checks let through')
+    sv.create_subscription(JointState, 'boom', explode, QOS_CONTROL)
+    probe = Node('probe', context=rclpy_context)
+    pub = probe.create_publisher(JointState, 'boom', QOS_CONTROL)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    for n in (sv, probe):
+        ex.add_node(n)
+    assert spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+    for _ in range(3):
+        pub.publish(JointState())
+    assert spin_until(ex, lambda: sv.counters.get('callback_errors') == 3)
+    assert 'a bug' in sv.last_rejection and len(boom) == 3
+    for n in (sv, probe):
+        n.destroy_node()

@@ -13,3 +13,28 @@
 # limitations under the License.
 
 """The rclpy nodes of Fig. 18: thin adapters around the pure core."""
+
+import os as _os
+import signal as _signal
+import sys as _sys
+
+#: The executables of the nodes (setup.py's console scripts).
+EXECUTABLES = ('function_generator', 'load_feedforward', 'joint_servo', 'plant_simulator',
+               'transducer_feedback', 'compensator')
+
+
+def _quiet_exit(signum, frame):            # pragma: no cover - runs in a child process
+    """End a node still importing its modules, without a KeyboardInterrupt traceback."""
+    _os._exit(0)
+
+
+def _starting_a_node() -> bool:
+    """Return whether this process is a node executable, still importing (not a test)."""
+    arg0 = _sys.argv[0] if _sys.argv else ''
+    return arg0 == '-m' or _os.path.basename(arg0) in EXECUTABLES
+
+
+if _starting_a_node() and _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
+    # Ctrl-C during the second or so of imports (numpy, MuJoCo, rclpy) ends the process at
+    # once; rclpy.init (nodes.common.run_node) installs its own handler afterwards.
+    _signal.signal(_signal.SIGINT, _quiet_exit)

@@ -246,6 +246,41 @@ class BipedNode(Node):
         self.last_rejection = ''
         self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_CONTROL)
 
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        """Subscribe with ``callback`` guarded: an exception never ends the node.
+
+        During a shutdown (SIGINT, SIGTERM) a callback that publishes may meet an invalid
+        context: that is ignored.  Any other exception (a message the checks let through)
+        is counted in ``callback_errors`` and logged in one line; the node goes on with its
+        last good data.  ``raw=True`` subscriptions are not wrapped (the recorder's).
+        """
+        if kwargs.get('raw'):
+            return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+        def guarded(msg):
+            try:
+                callback(msg)
+            except Exception as exc:   # noqa: B902 - the node must outlive any message
+                self._callback_failed(topic, exc)
+        return super().create_subscription(msg_type, topic, guarded, qos_profile, **kwargs)
+
+    def create_timer(self, timer_period_sec, callback, *args, **kwargs):
+        """Create a timer whose callback is guarded as a subscription's is."""
+        def guarded():
+            try:
+                callback()
+            except Exception as exc:   # noqa: B902 - the node must outlive a failing timer
+                self._callback_failed('timer', exc)
+        return super().create_timer(timer_period_sec, guarded, *args, **kwargs)
+
+    def _callback_failed(self, where: str, exc: Exception) -> None:
+        if not self.context.ok():       # a shutdown racing the callback: nothing to say
+            return
+        self.counters['callback_errors'] = self.counters.get('callback_errors', 0) + 1
+        self.last_rejection = f'{where}: {type(exc).__name__}: {exc}'
+        self.get_logger().error(f'callback on {where} failed: {type(exc).__name__}: {exc}',
+                                throttle_duration_sec=1.0)
+
     def _no_sim_time(self) -> None:
         """Keep the node on wall time: no biped_control node reads ROS sim time.
 
@@ -303,6 +338,8 @@ class BipedNode(Node):
         """Publish one DiagnosticStatus for this node with its counters and ``values``."""
         if self.counters['rejected_messages'] and level == DiagnosticStatus.OK:
             level, message = DiagnosticStatus.WARN, f'rejected messages: {self.last_rejection}'
+        if self.counters.get('callback_errors') and level != DiagnosticStatus.ERROR:
+            level, message = DiagnosticStatus.ERROR, f'callback errors: {self.last_rejection}'
         kv = {**self.counters, **(values or {})}
         st = DiagnosticStatus(level=level, name=self.get_fully_qualified_name(),
                               message=message, hardware_id='biped_control',
