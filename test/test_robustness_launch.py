@@ -193,3 +193,33 @@ def test_construction_only_parameters_are_read_only(rclpy_context, synergy_file)
         assert not res.successful, name
     assert sv.p['bandwidth_hz'] == 5.0
     sv.destroy_node()
+
+
+def test_bad_biped_yaml_exits_2_in_one_line(tmp_path, synergy_file, monkeypatch, capsys):
+    """A wrong value in config/biped.yaml (composed mode): exit 2 naming the key."""
+    from biped_control import params
+    raw = yaml.safe_load(default_config_path('biped.yaml').read_text())
+    raw['simulation']['timestep'] = -1.0
+    bad = _write(tmp_path / 'biped.yaml', raw)
+    real = params.default_config_path
+    monkeypatch.setattr(params, 'default_config_path',
+                        lambda name='biped.yaml': bad if name == 'biped.yaml' else real(name))
+    assert main(['--config', str(_graph_file(tmp_path, synergy_file))]) == 2
+    err = capsys.readouterr().err
+    assert 'simulation.timestep' in err and 'Traceback' not in err, err
+
+
+@pytest.mark.ros
+def test_a_bag_with_a_stamp_before_0_stays_readable(tmp_path):
+    """BagWriter clamps a bag time before 0 (rosbags' uint64) instead of raising."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from biped_control.recording import BagWriter, read_run
+    m = JointState(name=['a'], position=[1.0], velocity=[0.0], effort=[0.0])
+    m.header.stamp.sec = -5
+    bag = BagWriter(tmp_path / 'bag')
+    bag.write('joint_states', -5_000_000_000, serialize_message(m))
+    bag.close()
+    assert (tmp_path / 'bag' / 'metadata.yaml').exists()
+    assert len(read_run(tmp_path / 'bag')['t']) == 1
