@@ -191,8 +191,10 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
 
 
 def test_a_stopped_node_is_reported_as_a_hang_not_a_success(level_file, tmp_path):
-    """Processes mode: a servo stopped for good (SIGSTOP) ends the run with exit 1 and the
-    reason in summary.json after stall_timeout, not with exit 0 after 50 x duration."""
+    """Processes mode: a servo stopped for good (SIGSTOP) ends the run with exit 1.
+
+    With the reason in summary.json, after stall_timeout; not with exit 0 after 50 x duration.
+    """
     import json
 
     import yaml

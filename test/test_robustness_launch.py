@@ -211,7 +211,7 @@ def test_bad_biped_yaml_exits_2_in_one_line(tmp_path, synergy_file, monkeypatch,
 
 @pytest.mark.ros
 def test_a_bag_with_a_stamp_before_0_stays_readable(tmp_path):
-    """BagWriter clamps a bag time before 0 (rosbags' uint64) instead of raising."""
+    """A bag time before 0 is clamped by BagWriter (rosbags' uint64), not raised."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 

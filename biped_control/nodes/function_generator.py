@@ -67,7 +67,7 @@ PARAMS = PROGRAM_PARAMS + (
 
 
 def window_rule(p: dict) -> str | None:
-    """The cross-parameter rule of a program publisher: window >= 2 publish_period."""
+    """Return why window < 2 publish_period (a program publisher's cross-parameter rule)."""
     if p['window'] < 2 * p['publish_period']:
         return (f"window must be >= 2 publish_period (the program would have gaps): window = "
                 f"{p['window']:g}, publish_period = {p['publish_period']:g}")
