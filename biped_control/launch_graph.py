@@ -336,7 +336,8 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                     res['reason'] = f'{name} died (exit status {rc})'
                 return res
             d = scenario.diagnostics.get('plant_simulator', {})
-            ticks = _number(d.get('ticks'))       # tick 0 published counts as progress
+            # the stall limit once the plant steps: before, late joiners may hold tick 0
+            ticks = _number(d.get('ticks'))
             why = watch.check(ticks + 1 if ticks is not None and d.get('started') == 'True'
                               else None)
             if why is None and time.monotonic() - t0 > limit:

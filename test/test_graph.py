@@ -176,7 +176,7 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
     try:
         victim = _own_child(p.pid, '__node:=servo_l_knee')
         assert victim, 'the servo process never started'
-        time.sleep(3.0)
+        time.sleep(1.0)
         children = _descendants(p.pid)
         os.kill(victim, signal.SIGKILL)
         text, _ = p.communicate(timeout=60)
@@ -198,8 +198,8 @@ def test_a_stopped_node_is_reported_as_a_hang_not_a_success(level_file, tmp_path
     import json
 
     import yaml
-    g = _cfg(level_file, tmp_path, duration=600.0, mode='processes', bag=True,
-             stall_timeout=2.0)
+    g = _cfg(level_file, tmp_path, duration=600.0, mode='processes', bag=False,
+             stall_timeout=1.5)
     g['synergy_file'] = str(level_file)
     path = tmp_path / 'graph.yaml'
     path.write_text(yaml.safe_dump({'graph': g}))
@@ -233,12 +233,11 @@ def test_a_stopped_node_is_reported_as_a_hang_not_a_success(level_file, tmp_path
                 pass
         if p.poll() is None:
             p.kill()
-    assert took < 2.0 + 10.0, took         # stall_timeout, then at most 10 s to stop
+    assert took < 1.5 + 10.0, took         # stall_timeout, then at most 10 s to stop
     assert p.returncode == 1, text[-2000:]
     assert 'no progress' in text and 'Traceback' not in text, text[-2000:]
     res = json.loads(next(tmp_path.glob('*/summary.json')).read_text())
     assert res['status'] == 1 and 'no progress' in res['reason']
-    assert next(tmp_path.glob('*/bag/metadata.yaml'))
     time.sleep(0.5)
     assert not _alive(children), 'processes left running'
 

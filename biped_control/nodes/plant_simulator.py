@@ -481,7 +481,7 @@ class PlantSimulator(BipedNode):
             level, message = DiagnosticStatus.WARN, 'the biped has fallen'
         self.publish_diagnostics(level, message, values={
             'ticks': self.tick, 'sim_time': f'{self.sim_time:.6f}', 'fallen': self.fell,
-            'started': self._first_done,
+            'started': self.started,
             'finished': self.finished, 'mode': self.p['mode']})
 
 
