@@ -492,6 +492,17 @@ def test_plant_joint_commands_and_push_floods(rclpy_context, synergy_file):
         n.destroy_node()
 
 
+def test_realtime_plant_refuses_commands_from_the_future(rclpy_context, synergy_file):
+    """Realtime: a command stamped far ahead would make the drive's real ones stale."""
+    pl = _plant(rclpy_context, synergy_file, mode='realtime')
+    far = _stamp(JointState(name=['l_knee'], effort=[50.0]), ns=10 ** 13)
+    counted, sent = _flood(pl, pl.on_command, [('far future', far)], ['early_commands'])
+    assert counted == sent
+    pl.on_command(_stamp(JointState(name=['l_knee'], effort=[5.0]), ns=0))
+    assert pl.newest[COORDS.index('l_knee')] == 5.0 and pl.counters['stale_commands'] == 0
+    pl.destroy_node()
+
+
 def test_plant_reports_an_unstable_simulation(rclpy_context, synergy_file):
     """A force MuJoCo cannot integrate (below the plant's input limit check): reported."""
     syn = Synergy.load(synergy_file)

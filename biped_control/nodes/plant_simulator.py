@@ -77,7 +77,8 @@ from sensor_msgs.msg import Imu, JointState
 from ..model import BipedModel, COORDS
 from ..plant import Plant, TRANSDUCER_ORDER
 from ..params import load_limits
-from .common import BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, run_node, valid_stamp_ns
+from .common import (BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, run_node,
+                     STORE_HORIZON_NS, valid_stamp_ns)
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz: the plant starts in its pose at phase 0',
@@ -153,7 +154,7 @@ class PlantSimulator(BipedNode):
         self.unstable = None                        # why the simulation became unstable
         self.answered: dict[str, float] = {}        # lockstep: the commands of the last step
         self.counters.update(stale_commands=0, pushes=0, stalls=0, duplicate_commands=0,
-                             conflicting_commands=0, dropped_pushes=0)
+                             conflicting_commands=0, dropped_pushes=0, early_commands=0)
         self._kick_tick = -1
         self._first_done = False
         self.pushes_due = []       # (stamp ns, body, force): pushes stamped ahead of the clock
@@ -390,6 +391,10 @@ class PlantSimulator(BipedNode):
                 self.latencies.append(time.perf_counter() - sent[1])
                 self._sent = None
         if self.p['mode'] == 'realtime':
+            if ns > self.tick * self.period_ns + STORE_HORIZON_NS:
+                # a future stamp would make every later command of the drive look stale
+                self.counters['early_commands'] += 1
+                return
             for n, v in zip(names, msg.effort):
                 k = self.index[n]
                 if ns < self.newest_ns[k]:
