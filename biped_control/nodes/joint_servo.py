@@ -61,11 +61,12 @@ PARAMS = (
                   read_only=True),
 ) + SERVO_PARAMS
 
-#: A tick more than this many control periods after the last one answered is "early"; one
-#: before it "late": neither steps the valve model (they are counted).  RESYNC consecutive
-#: such ticks, increasing by at most MAX_GAP periods each (a plant restarted, a stream that
-#: really jumped), make the servo follow the new sequence.
+#: A tick more than MAX_GAP control periods (at least MIN_GAP_NS) after the last one
+#: answered is "early"; one before it "late": neither steps the valve model (they are
+#: counted).  RESYNC consecutive such ticks, each after the previous by at most that gap (a
+#: restarted plant, a stream that really jumped), make the servo follow the new sequence.
 MAX_GAP = 10
+MIN_GAP_NS = 100_000_000          # at least 0.1 s: a control_period set too small is no trap
 RESYNC = 5
 _N8 = len(COORDS)
 _COORD_SET = frozenset(COORDS)
@@ -270,7 +271,7 @@ class JointServo(BipedNode):
             if self.last is not None:
                 self.cmd.publish(self.last)
             return False
-        gap = MAX_GAP * int(round(self.p['control_period'] * 1e9))
+        gap = max(MAX_GAP * int(round(self.p['control_period'] * 1e9)), MIN_GAP_NS)
         if prev < ns <= prev + gap:
             self._odd = []
             return True
