@@ -558,3 +558,33 @@ def test_a_failing_callback_is_counted_not_fatal(rclpy_context, synergy_file, sp
     assert 'a bug' in sv.last_rejection and len(boom) == 3
     for n in (sv, probe):
         n.destroy_node()
+
+
+def test_a_flood_through_dds_is_counted_and_never_answered(rclpy_context, synergy_file,
+                                                           spin_until):
+    """The real path: 200 corrupt joint_states over DDS into a servo, all counted, no answer."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    from biped_control.nodes.common import QOS_CONTROL
+    syn = Synergy.load(synergy_file)
+    sv = JointServo(context=rclpy_context, parameter_overrides=[
+        Parameter('synergy_file', value=str(synergy_file)), Parameter('joint', value='l_knee')])
+    probe = Node('probe', context=rclpy_context)
+    pub = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
+    answers = []
+    probe.create_subscription(JointState, 'joint_commands', answers.append, QOS_CONTROL)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    for n in (sv, probe):
+        ex.add_node(n)
+    assert spin_until(ex, lambda: pub.get_subscription_count() >= 1)
+    bad = _state(syn, 0)
+    bad.position = [1e308] * 8
+    for batch in range(4):                  # 50 at a time: the QoS keeps the last 100
+        for k in range(50):
+            pub.publish(_stamp(bad, ns=(50 * batch + k) * PERIOD_NS))
+        assert spin_until(ex, lambda: sv.counters.get('rejected_joint_states', 0)
+                          == 50 * (batch + 1))
+    assert not answers and sv.ticks == 0
+    for n in (sv, probe):
+        n.destroy_node()
