@@ -15,9 +15,11 @@
 """The whole graph of Fig. 18 in lock-step: walks, tracks, repeats; K_j matters; dead nodes."""
 
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -59,6 +61,58 @@ def level09_file(tmp_path_factory):
 def _child_env():
     """Return the environment of a launcher child: a DDS domain of its own."""
     return dict(os.environ, ROS_DOMAIN_ID=str((int(os.environ['ROS_DOMAIN_ID']) + 50) % 101 + 1))
+
+
+def _descendants(pid: int) -> list:
+    """Return the PIDs of every descendant of ``pid`` (from the parent PIDs in /proc)."""
+    parent = {}
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        parent[int(stat.parent.name)] = int(fields[1])
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop(0)
+        kids = [c for c, pp in parent.items() if pp == p]
+        out += kids
+        todo += kids
+    return out
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()
+    except OSError:
+        return ''
+
+
+def _own_child(pid: int, text: str, timeout: float = 60.0):
+    """Return the PID of our launcher ``pid``'s descendant whose command line has ``text``.
+
+    By PID, never by name: another graph on this machine has processes of the same name.
+    """
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for c in _descendants(pid):
+            if text in _cmdline(c):
+                return c
+        time.sleep(0.5)
+    return None
+
+
+def _alive(pids) -> list:
+    """Return those of ``pids`` still running (not zombies)."""
+    left = []
+    for p in pids:
+        try:
+            state = Path(f'/proc/{p}/stat').read_text().rsplit(')', 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        if state != 'Z':
+            left.append(p)
+    return left
 
 
 def _cfg(level_file, tmp_path, **kw):
@@ -120,15 +174,10 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
                           str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=env)
     try:
-        victim = None
-        end = time.monotonic() + 60
-        while victim is None and time.monotonic() < end:
-            out = subprocess.run(['pgrep', '-f', '__node:=servo_l_knee'], capture_output=True,
-                                 text=True).stdout.split()
-            victim = int(out[0]) if out else None
-            time.sleep(0.5)
+        victim = _own_child(p.pid, '__node:=servo_l_knee')
         assert victim, 'the servo process never started'
-        time.sleep(3.0)
+        time.sleep(1.0)
+        children = _descendants(p.pid)
         os.kill(victim, signal.SIGKILL)
         text, _ = p.communicate(timeout=60)
     finally:
@@ -136,9 +185,61 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
             p.kill()
     assert p.returncode == 1
     assert 'servo_l_knee died' in text
-    left = subprocess.run(['pgrep', '-f', f'biped_control.nodes.*{level_file}'],
-                          capture_output=True, text=True).stdout.split()
+    assert len(children) >= 17
+    left = _alive(children)
     assert not left, f'processes left running: {left}'
+
+
+def test_a_stopped_node_is_reported_as_a_hang_not_a_success(level_file, tmp_path):
+    """Processes mode: a servo stopped for good (SIGSTOP) ends the run with exit 1.
+
+    With the reason in summary.json, after stall_timeout; not with exit 0 after 50 x duration.
+    """
+    import json
+
+    import yaml
+    g = _cfg(level_file, tmp_path, duration=600.0, mode='processes', bag=False,
+             stall_timeout=1.5)
+    g['synergy_file'] = str(level_file)
+    path = tmp_path / 'graph.yaml'
+    path.write_text(yaml.safe_dump({'graph': g}))
+    p = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+                          str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         env=dict(_child_env(), PYTHONUNBUFFERED='1'))
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(p.stdout.readline, '')))
+    reader.start()
+    victim = None
+    try:
+        victim = _own_child(p.pid, '__node:=servo_r_hip_pitch')
+        assert victim, 'the servo process never started'
+        end = time.monotonic() + 60               # until the launcher reports ticks walked
+        while time.monotonic() < end and p.poll() is None and not any(
+                ' sim, ' in ln and not ln.rstrip().endswith(' 0 ticks') for ln in lines):
+            time.sleep(0.2)
+        assert p.poll() is None, ''.join(lines)[-2000:]
+        children = _descendants(p.pid)
+        os.kill(victim, signal.SIGSTOP)
+        t_stop = time.monotonic()
+        p.wait(timeout=60)
+        took = time.monotonic() - t_stop
+        reader.join(timeout=10)
+        text = ''.join(lines)
+    finally:
+        if victim:
+            try:
+                os.kill(victim, signal.SIGCONT)
+            except OSError:
+                pass
+        if p.poll() is None:
+            p.kill()
+    assert took < 1.5 + 10.0, took         # stall_timeout, then at most 10 s to stop
+    assert p.returncode == 1, text[-2000:]
+    assert 'no progress' in text and 'Traceback' not in text, text[-2000:]
+    res = json.loads(next(tmp_path.glob('*/summary.json')).read_text())
+    assert res['status'] == 1 and 'no progress' in res['reason']
+    time.sleep(0.5)
+    assert not _alive(children), 'processes left running'
 
 
 def test_S_changed_while_walking(level_file, level09_file, tmp_path):
@@ -206,11 +307,9 @@ def test_ctrl_c_stops_every_process(level_file, tmp_path):
                           str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=_child_env())
     try:
-        end = time.monotonic() + 60
-        while time.monotonic() < end and not subprocess.run(
-                ['pgrep', '-f', '__node:=servo_frontal'], capture_output=True).stdout:
-            time.sleep(0.5)
+        assert _own_child(p.pid, '__node:=servo_frontal'), 'the servo process never started'
         time.sleep(3.0)
+        children = _descendants(p.pid)
         p.send_signal(signal.SIGINT)
         text, _ = p.communicate(timeout=60)
     finally:
@@ -218,8 +317,8 @@ def test_ctrl_c_stops_every_process(level_file, tmp_path):
             p.kill()
     assert p.returncode == 130, text[-2000:]
     assert 'interrupted' in text and 'Traceback' not in text, text[-2000:]
-    left = subprocess.run(['pgrep', '-f', f'biped_control.nodes.*{level_file}'],
-                          capture_output=True, text=True).stdout.split()
+    assert len(children) >= 17
+    left = _alive(children)
     assert not left, f'processes left running: {left}'
 
 
