@@ -12,27 +12,32 @@
   <maintainer email="biped-control@example.org">biped_control maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Exactly what biped_control/ imports (test/test_package_xml.py checks it).
+       Every key is a rosdep key of ROS 2 Jazzy (rosdistro jazzy/distribution.yaml,
+       rosdep/python.yaml); no middleware is pinned: any RMW implementation will do. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>rmw_fastrtps_cpp</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- not a rosdep key on every platform: installed from PyPI by .ci/requirements.txt -->
-  <exec_depend>python3-mujoco</exec_depend>
+  <!-- MuJoCo and rosbags have no system package: their rosdep keys install them with pip
+       (debian and ubuntu); .ci/requirements.txt pins the versions tested -->
+  <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
-  <test_depend>ament_copyright</test_depend>
-  <test_depend>ament_flake8</test_depend>
-  <test_depend>ament_pep257</test_depend>
+  <!-- what test/ imports or runs (python -m flake8, python -m colcon) -->
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-flake8</test_depend>
+  <test_depend>pydocstyle</test_depend>
+  <test_depend>python3-colcon-common-extensions</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
