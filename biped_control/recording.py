@@ -15,9 +15,11 @@
 """Run records: a rosbag2 (MCAP) of the graph's topics, read back into arrays, and plots.
 
 Writing uses rosbags (no ros2 CLI): :class:`BagWriter` takes the serialized CDR bytes of each
-message as rclpy delivers them with ``raw=True`` subscriptions.  :func:`read_run` reads a bag
-back into numpy arrays; :func:`run_plots` draws joint tracking against the synergy, the
-measured ZMP against the support polygon, and the psi-theta phase plane.
+message as rclpy delivers them with ``raw=True`` subscriptions and writes the bag as rosbag2
+Jazzy does (``ros2 bag record -s mcap``): metadata version 9, ``ros_distro: jazzy``, absolute
+topic names, the publishers' QoS and the RIHS01 type hash of each topic.  :func:`read_run`
+reads a bag back into numpy arrays; :func:`run_plots` draws joint tracking against the
+synergy, the measured ZMP against the support polygon, and the psi-theta phase plane.
 """
 
 from __future__ import annotations
@@ -42,6 +44,62 @@ RECORDED = {
 STAMPED = ('sensor_msgs/msg/JointState', 'sensor_msgs/msg/Imu', 'geometry_msgs/msg/PoseStamped')
 
 
+#: The ROS distribution a bag says it was recorded with (rosbag2 metadata ``ros_distro``).
+ROS_DISTRO = 'jazzy'
+#: rosbag2 Jazzy's metadata version.
+BAG_VERSION = 9
+
+
+def offered_qos():
+    """Return the QoS the graph's publishers offer, as rosbag2 records it from DDS discovery.
+
+    Reliable and volatile (nodes.common.QOS_CONTROL); discovery reports neither history nor
+    depth, and the deadline, lifespan and lease duration as infinite.
+    """
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+    inf = QosTime(9223372036, 854775807)                 # RMW_DURATION_INFINITE
+    return Qos(QosHistory.UNKNOWN, 0, QosReliability.RELIABLE, QosDurability.VOLATILE,
+               inf, inf, QosLiveliness.AUTOMATIC, inf, False)
+
+
+def absolute_topic(topic: str) -> str:
+    """Return the fully qualified name of a topic of the root namespace (``/joint_states``)."""
+    return topic if topic.startswith('/') else '/' + topic
+
+
+def _as_rosbag2_jazzy(storage) -> None:
+    """Make rosbags' MCAP storage write what rosbag2 Jazzy writes (rosbags 0.11 internals).
+
+    Each channel's metadata gets ``topic_type_hash`` beside ``offered_qos_profiles``, and the
+    bag's serialized metadata says ``ros_distro: jazzy`` instead of ``rosbags``.
+    """
+    from io import BytesIO
+
+    from rosbags.rosbag2 import storage_mcap as sm
+
+    def add_connection(connection, offered_qos_profiles: str) -> None:
+        meta = BytesIO()
+        for key, value in (('offered_qos_profiles', offered_qos_profiles),
+                           ('topic_type_hash', connection.digest)):
+            sm.write_string(meta, key)
+            sm.write_string(meta, value)
+        storage.channels.append(sm.Channel(connection.id, connection.msgtype, connection.topic,
+                                           connection.ext.serialization_format,
+                                           meta.getvalue()))
+        storage.channel_stats[connection.id] = 0
+        sm.write_channel(storage.chunk.bio, storage.channels[-1], storage.schemas)
+
+    close = storage.close
+    storage.add_connection = add_connection
+    storage.close = lambda version, metadata: close(version, _jazzy(metadata))
+
+
+def _jazzy(metadata: str) -> str:
+    """Return rosbags' metadata YAML text with ``ros_distro: jazzy``."""
+    return metadata.replace('ros_distro: rosbags', f'ros_distro: {ROS_DISTRO}')
+
+
 class BagWriter:
     """A rosbag2 MCAP writer for raw CDR messages of the recorded topics."""
 
@@ -50,10 +108,15 @@ class BagWriter:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import get_typestore, Stores
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
-        self.writer = Writer(Path(path), version=8, storage_plugin=StoragePlugin.MCAP)
+        self.path = Path(path)
+        self.writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
-        self.conn = {t: self.writer.add_connection(t, ty, typestore=self.typestore)
-                     for t, ty in topics.items()}
+        _as_rosbag2_jazzy(self.writer.storage)
+        self.conn = {}
+        for t, ty in topics.items():
+            c = self.writer.add_connection(absolute_topic(t), ty, typestore=self.typestore,
+                                           offered_qos_profiles=[offered_qos()])
+            self.conn[t] = self.conn[absolute_topic(t)] = c
         self.count = 0
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
@@ -62,8 +125,12 @@ class BagWriter:
         self.count += 1
 
     def close(self) -> None:
-        """Finish the bag (writes its metadata)."""
+        """Finish the bag (writes its metadata; a second call does nothing)."""
+        if self.writer.storage is None:
+            return
         self.writer.close()
+        meta = self.path / 'metadata.yaml'
+        meta.write_text(_jazzy(meta.read_text()))
 
 
 def _last_per_stamp(stamps: np.ndarray) -> np.ndarray:
@@ -75,35 +142,32 @@ def _last_per_stamp(stamps: np.ndarray) -> np.ndarray:
 def read_run(path: Path) -> dict:
     """Return the recorded joint states (one per tick), forces, poses and dM of a bag as arrays.
 
-    rosbags reads the MCAP file; the messages are deserialized by rclpy, the serializer that
-    wrote them (rosbags 0.11's CDR reader rejected foot_forces, a JointState with six
-    three-letter names, empty position and velocity and six efforts, as a size mismatch).
+    rosbags reads the MCAP file and deserializes the messages (the CDR bytes as received off
+    the wire; rclpy's ``serialize_message`` pads a message with empty float64 sequences, such
+    as foot_forces, with bytes rosbags rejects).  Topics match with or without their leading
+    ``/`` (bags written before BagWriter used absolute names).
     """
-    import importlib
-
-    from rclpy.serialization import deserialize_message
     from rosbags.rosbag2 import Reader
-    types = {}
+    from rosbags.typesys import get_typestore, Stores
+    typestore = get_typestore(Stores.ROS2_JAZZY)
     out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': [], 'tf': [], 'tb': [],
            'compensation': [], 'tc': []}
     with Reader(Path(path)) as r:
         for conn, stamp, raw in r.messages():
-            if conn.msgtype not in types:
-                pkg, _, name = conn.msgtype.split('/')
-                types[conn.msgtype] = getattr(importlib.import_module(f'{pkg}.msg'), name)
-            msg = deserialize_message(bytes(raw), types[conn.msgtype])
-            if conn.topic == 'joint_states':
+            msg = typestore.deserialize_cdr(raw, conn.msgtype)
+            topic = conn.topic.lstrip('/')
+            if topic == 'joint_states':
                 out['t'].append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
                 out['q'].append(np.array(msg.position))
                 out['dq'].append(np.array(msg.velocity))
                 out['tau'].append(np.array(msg.effort))
-            elif conn.topic == 'foot_forces':
+            elif topic == 'foot_forces':
                 out['forces'].append(np.array(msg.effort))
                 out['tf'].append(stamp)
-            elif conn.topic == 'compensation':
+            elif topic == 'compensation':
                 out['compensation'].append(np.array(msg.effort))
                 out['tc'].append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
-            elif conn.topic == 'base_pose':
+            elif topic == 'base_pose':
                 p, o = msg.pose.position, msg.pose.orientation
                 out['base'].append(np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z]))
                 out['tb'].append(stamp)

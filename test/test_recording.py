@@ -12,28 +12,42 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Run records: rclpy-serialized messages into an MCAP bag and back."""
+"""Run records: CDR messages as they arrive off the wire into an MCAP bag and back."""
 
 import numpy as np
-from rclpy.serialization import serialize_message
-from sensor_msgs.msg import JointState
+from rosbags.typesys import get_typestore, Stores
 
 from biped_control.model import COORDS
 from biped_control.plant import TRANSDUCER_ORDER
 from biped_control.recording import BagWriter, read_run
+
+TYPES = get_typestore(Stores.ROS2_JAZZY)
+JointState = TYPES.types['sensor_msgs/msg/JointState']
+Header = TYPES.types['std_msgs/msg/Header']
+Time = TYPES.types['builtin_interfaces/msg/Time']
+
+
+def joint_state(ns: int, names, position=(), velocity=(), effort=()) -> bytes:
+    """Return a JointState stamped ``ns`` as CDR bytes, exactly as they come off the wire.
+
+    Not rclpy's ``serialize_message``: it pads a message with empty float64 sequences.
+    """
+    msg = JointState(header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9),
+                                   frame_id=''),
+                     name=list(names), position=np.array(position, dtype=float),
+                     velocity=np.array(velocity, dtype=float),
+                     effort=np.array(effort, dtype=float))
+    return bytes(TYPES.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
 
 
 def test_bag_round_trip(tmp_path):
     """Joint states and foot forces written as CDR bytes read back unchanged (MCAP)."""
     w = BagWriter(tmp_path / 'bag')
     for k in range(5):
-        js = JointState(name=list(COORDS), position=[0.1 * k] * 8, velocity=[0.2] * 8,
-                        effort=[1.0 * k] * 8)
-        js.header.stamp.sec, js.header.stamp.nanosec = 0, 2_000_000 * k
-        w.write('joint_states', 2_000_000 * k, serialize_message(js))
-        ff = JointState(name=list(TRANSDUCER_ORDER), effort=[float(k)] * 6)
-        ff.header.stamp = js.header.stamp
-        w.write('foot_forces', 2_000_000 * k, serialize_message(ff))
+        ns = 2_000_000 * k
+        w.write('joint_states', ns, joint_state(ns, COORDS, [0.1 * k] * 8, [0.2] * 8,
+                                                [1.0 * k] * 8))
+        w.write('foot_forces', ns, joint_state(ns, TRANSDUCER_ORDER, effort=[float(k)] * 6))
     w.close()
     assert w.count == 10
     assert list((tmp_path / 'bag').glob('*.mcap'))
