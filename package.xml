@@ -12,7 +12,7 @@
   <maintainer email="biped-control@example.org">biped_control maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- Exactly what biped_control/ imports (test/test_package_xml.py checks it).
+  <!-- Exactly what biped_control/ and launch/ import (test/test_package_xml.py checks it).
        Every key is a rosdep key of ROS 2 Jazzy (rosdistro jazzy/distribution.yaml,
        rosdep/python.yaml); no middleware is pinned: any RMW implementation will do. -->
   <exec_depend>rclpy</exec_depend>
@@ -24,6 +24,9 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- launch/graph.launch.py only; launch_graph itself needs neither -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

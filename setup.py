@@ -30,6 +30,8 @@ ENTRY_POINTS = [
     'transducer_feedback = biped_control.nodes.transducer_feedback:main',
     'compensator = biped_control.nodes.compensator:main',
     'launch_graph = biped_control.launch_graph:main',
+    # the scenario and recorder of launch_graph as one process, for launch/graph.launch.py
+    'graph_scenario = biped_control.launch_graph:scenario_main',
 ]
 
 setup(
@@ -41,6 +43,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

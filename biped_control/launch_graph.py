@@ -372,6 +372,48 @@ def make_recorder(context_kwargs: dict, bag_path: Path):
     return node
 
 
+def scenario_main(argv=None) -> int:
+    """``graph_scenario``: the scenario and recorder nodes as a process, for graph.launch.py.
+
+    launch/graph.launch.py starts the node plan; this process sends the graph file's stamped
+    events (a push, a change of S and T) and, with ``--bag``, records the bag, until shut down.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from .nodes.common import make_executor, spin_until
+    ap = argparse.ArgumentParser(prog='graph_scenario', description=scenario_main.__doc__
+                                 .splitlines()[0])
+    ap.add_argument('--config', default=None, help='graph file (default config/graph.yaml)')
+    ap.add_argument('--bag', default=None, help='record a rosbag2 (MCAP) into this new folder')
+    argv = list(sys.argv[1:] if argv is None else argv)
+    a = ap.parse_args(argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv)
+    try:
+        cfg = load_graph_config(a.config)
+    except ConfigError as exc:
+        print(f'graph_scenario: error: {exc}', file=sys.stderr)
+        return 2
+    rclpy.init(args=argv)
+    nodes = []
+    try:
+        nodes.append(make_scenario(cfg, node_plan(cfg)))
+        if a.bag:
+            nodes.append(make_recorder({}, Path(a.bag)))
+        ex = make_executor()
+        for n in nodes:
+            ex.add_node(n)
+        spin_until(ex)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for n in nodes:
+            if hasattr(n, 'bag'):
+                n.bag.close()
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
 def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
     """Run every node in this process under one executor until the plant's duration."""
     import importlib

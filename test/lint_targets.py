@@ -19,7 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-TARGETS = ('biped_control', 'test', 'bench', 'setup.py')
+TARGETS = ('biped_control', 'launch', 'test', 'bench', 'setup.py')
 
 
 def python_files(targets: tuple = TARGETS) -> list[Path]:

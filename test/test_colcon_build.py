@@ -92,11 +92,13 @@ def installed_env(ws: Path) -> dict[str, str]:
 
 @pytest.mark.slow
 def test_install_layout(workspace: Path) -> None:
-    """Check the ament index marker, package.xml and the parameter file in share/."""
+    """Check the ament index marker, package.xml, the parameter files and the launch file."""
     prefix = workspace / 'install' / PKG
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PKG).is_file()
     assert (prefix / 'share' / PKG / 'package.xml').is_file()
     assert (prefix / 'share' / PKG / 'config' / 'biped.yaml').is_file()
+    assert (prefix / 'share' / PKG / 'config' / 'nodes.yaml').is_file()
+    assert (prefix / 'share' / PKG / 'launch' / 'graph.launch.py').is_file()
 
 
 @pytest.mark.slow

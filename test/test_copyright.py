@@ -17,7 +17,7 @@
 
 ament_copyright is not installable here, so this checks the one header the package uses, more
 strictly than ament_copyright (which accepts any known licence anywhere in the first comment
-block): every .py file of the package, test/, bench/ and setup.py must start with
+block): every .py file of the package, launch/, test/, bench/ and setup.py must start with
 ``# Copyright <year> The biped_control Authors`` followed by the Apache-2.0 lines exactly as in
 biped_control/params.py.  Like ament_copyright, empty files are skipped and a leading shebang or
 coding line is allowed.

@@ -16,7 +16,8 @@
 """Flake8 over the package, as the test_flake8.py of ``ros2 pkg create`` runs ament_flake8.
 
 ament_flake8 is not installable here, so this runs the installed flake8 with the project's
-setup.cfg [flake8] section (max-line-length 99) over biped_control/, test/, bench/ and setup.py.
+setup.cfg [flake8] section (max-line-length 99) over biped_control/, launch/, test/, bench/
+and setup.py.
 """
 
 from __future__ import annotations
