@@ -103,7 +103,7 @@ def test_parameters_from_the_params_file(synergy_file, tmp_path):
     from biped_control.params import default_config_path
     data = yaml.safe_load(default_config_path('nodes.yaml').read_text())
     data['/**']['ros__parameters']['synergy_file'] = str(synergy_file)
-    data['fg_r_knee']['ros__parameters']['window'] = 0.3
+    data['/**/fg_r_knee']['ros__parameters']['window'] = 0.3
     f = tmp_path / 'nodes.yaml'
     f.write_text(yaml.safe_dump(data))
     ctx = Context()
@@ -111,7 +111,8 @@ def test_parameters_from_the_params_file(synergy_file, tmp_path):
     try:
         fg = FunctionGenerator(context=ctx, cli_args=['--ros-args', '-r', '__node:=fg_r_knee'])
         assert fg.p['joint'] == 'r_knee' and fg.p['window'] == 0.3
-        assert fg.get_parameter('use_sim_time').value is True
+        # use_sim_time: true in the params file is switched off (no node runs on sim time)
+        assert fg.get_parameter('use_sim_time').value is False
         fg.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
