@@ -31,6 +31,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <!-- MuJoCo and rosbags have no system package: their rosdep keys install them with pip
        (debian and ubuntu); .ci/requirements.txt pins the versions tested -->
   <exec_depend>python3-mujoco-pip</exec_depend>

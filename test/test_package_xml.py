@@ -39,6 +39,7 @@ PYTHON_KEYS = {
     'scipy': 'python3-scipy',
     'yaml': 'python3-yaml',
     'matplotlib': 'python3-matplotlib',
+    'PIL': 'python3-pil',
     'mujoco': 'python3-mujoco-pip',
     'rosbags': 'python3-rosbags-pip',
     'pytest': 'python3-pytest',

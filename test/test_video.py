@@ -1,0 +1,110 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The run's video: MuJoCo renders the recorded walk off-screen; without OpenGL, no video."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from biped_control import video
+from biped_control.model import BipedModel, COORDS
+
+
+@pytest.fixture(scope='module')
+def bm() -> BipedModel:
+    """Return the biped model."""
+    return BipedModel()
+
+
+def standing_run(n: int = 4) -> dict:
+    """Return a run of ``n`` ticks 0.05 s apart: the pelvis still, the knees bending."""
+    q = np.zeros((n, len(COORDS)))
+    q[:, COORDS.index('l_knee')] = np.linspace(0.0, 1.0, n)
+    base = np.tile([0.0, 0.0, 0.95, 1.0, 0.0, 0.0, 0.0], (n, 1))
+    return {'t': 0.05 * np.arange(n), 'q': q, 'base': base}
+
+
+def test_frames_show_the_biped(bm) -> None:
+    """Check one frame per 0.05 s, the biped in it, and the pose changing between frames."""
+    try:
+        frames = video.render_frames(standing_run(), bm, fps=20.0, width=160, height=120)
+    except Exception as exc:                         # noqa: BLE001 - any missing GL backend
+        pytest.skip(f'no OpenGL context here: {exc}')
+    assert len(frames) == 4 and frames[0].shape == (120, 160, 3)
+    assert frames[0].dtype == np.uint8 and frames[0].std() > 5.0      # not a blank image
+    assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).sum() > 0
+
+
+def test_no_gl_context_says_so_and_goes_on(bm, tmp_path, monkeypatch) -> None:
+    """Check that without an OpenGL context write_video logs why, writes nothing, returns."""
+    def none(*_):
+        raise RuntimeError('no EGL display')
+    monkeypatch.setattr(video, 'gl_context', none)
+    said = []
+    assert video.write_video(standing_run(), bm, tmp_path, log=said.append) is None
+    assert not list(tmp_path.iterdir())
+    assert 'no video' in said[0] and 'no EGL display' in said[0]
+
+
+def test_write_video_gif(bm, tmp_path) -> None:
+    """Check walk.gif: one frame per 1/fps of sim time."""
+    from PIL import Image
+    try:
+        video.gl_context(16, 16).free()
+    except Exception as exc:                         # noqa: BLE001 - any missing GL backend
+        pytest.skip(f'no OpenGL context here: {exc}')
+    said = []
+    path = video.write_video(standing_run(6), bm, tmp_path, log=said.append, fps=20.0)
+    assert path == tmp_path / 'walk.gif' and 'video' in said[0]
+    with Image.open(path) as im:
+        assert im.n_frames == 6 and im.size == (320, 240)
+
+
+def test_run_summary_gets_the_video(synergy_file, tmp_path) -> None:
+    """Check that launch_graph's post-run summary writes walk.gif and names it."""
+    from rosbags.typesys import get_typestore, Stores
+
+    from biped_control.launch_graph import summarize
+    from biped_control.plant import TRANSDUCER_ORDER
+    from biped_control.recording import BagWriter
+
+    from test_recording import joint_state
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+    run = standing_run(5)
+    w = BagWriter(tmp_path / 'bag')
+    for k in range(5):
+        ns = 50_000_000 * k
+        stamp = T['builtin_interfaces/msg/Time'](sec=0, nanosec=ns)
+        w.write('joint_states', ns, joint_state(ns, COORDS, run['q'][k], [0.0] * 8, [0.0] * 8))
+        w.write('foot_forces', ns, joint_state(ns, TRANSDUCER_ORDER, effort=[100.0] * 6))
+        x, y, z, qw, qx, qy, qz = run['base'][k]
+        pose = T['geometry_msgs/msg/PoseStamped'](
+            header=T['std_msgs/msg/Header'](stamp=stamp, frame_id='world'),
+            pose=T['geometry_msgs/msg/Pose'](
+                position=T['geometry_msgs/msg/Point'](x=x, y=y, z=z),
+                orientation=T['geometry_msgs/msg/Quaternion'](x=qx, y=qy, z=qz, w=qw)))
+        w.write('base_pose', ns, bytes(ts.serialize_cdr(pose, 'geometry_msgs/msg/PoseStamped')))
+    w.close()
+    cfg = {'synergy_file': str(synergy_file), 'gait_change': None, 'synergy_library': []}
+    res = summarize(cfg, {}, tmp_path / 'bag', tmp_path)
+    try:
+        video.gl_context(16, 16).free()
+    except Exception:                                # noqa: BLE001 - any missing GL backend
+        assert res['video'] is None
+        return
+    assert res['video'] == 'walk.gif' and (tmp_path / 'walk.gif').is_file()
