@@ -501,9 +501,8 @@ def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
         run_plots(run, Synergy.load(cfg['synergy_file']), out)
         bm = BipedModel()
         zmp_plot(run, ref, bm, out)
-        from .video import write_video
-        video = write_video(run, bm, out)        # walk.gif; without OpenGL it says so
-        res['video'] = video.name if video else None
+        from .video import pictures
+        res.update(pictures(run, bm, bag, out))  # walk.gif, the biped as markers in the bag
         z = measured_zmp(run, bm)
         res['ticks_with_a_foot_on_an_edge'] = float(np.mean(
             [not (lo[:3].all() or lo[3:].all()) for lo in z['loaded']]))

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The run's video: MuJoCo renders the recorded walk off-screen; without OpenGL, no video."""
+"""Pictures of a run: MuJoCo renders the walk off-screen (without OpenGL: no video), markers."""
 
 from __future__ import annotations
 
@@ -75,11 +75,12 @@ def test_write_video_gif(bm, tmp_path) -> None:
 
 def test_run_summary_gets_the_video(synergy_file, tmp_path) -> None:
     """Check that launch_graph's post-run summary writes walk.gif and names it."""
+    from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
 
     from biped_control.launch_graph import summarize
     from biped_control.plant import TRANSDUCER_ORDER
-    from biped_control.recording import BagWriter
+    from biped_control.recording import BagWriter, read_run
 
     from test_recording import joint_state
 
@@ -102,9 +103,41 @@ def test_run_summary_gets_the_video(synergy_file, tmp_path) -> None:
     w.close()
     cfg = {'synergy_file': str(synergy_file), 'gait_change': None, 'synergy_library': []}
     res = summarize(cfg, {}, tmp_path / 'bag', tmp_path)
+    assert res['markers'] == 5                                 # 0.05 s apart, fps 20
+    with Reader(tmp_path / 'bag') as r:
+        assert {c.topic: c.msgcount for c in r.connections} == {
+            '/joint_states': 5, '/foot_forces': 5, '/base_pose': 5, '/imu': 0,
+            '/compensation': 0, '/transducer_feedback': 0, video.MARKER_TOPIC: 5}
+    assert read_run(tmp_path / 'bag')['q'].shape == (5, 8)   # the recorded data unchanged
+    assert not list(tmp_path.glob('.bag*'))
     try:
         video.gl_context(16, 16).free()
     except Exception:                                # noqa: BLE001 - any missing GL backend
         assert res['video'] is None
         return
     assert res['video'] == 'walk.gif' and (tmp_path / 'walk.gif').is_file()
+
+
+def test_markers_are_the_posed_geoms(bm) -> None:
+    """Check a MarkerArray per frame in world: one marker per visible geom, at its pose."""
+    import mujoco
+    from rosbags.typesys import get_typestore, Stores
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    run = standing_run(3)
+    arrays = video.marker_arrays(run, bm, ts, fps=20.0)
+    assert [ns for ns, _ in arrays] == [0, 50_000_000, 100_000_000]
+    ns, msg = arrays[-1]
+    m, d = bm.model, mujoco.MjData(bm.model)
+    d.qpos[:7] = run['base'][-1]
+    bm.set_coords(d.qpos, run['q'][-1])
+    mujoco.mj_kinematics(m, d)
+    ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, 'ground')
+    assert {mk.id for mk in msg.markers} == set(range(m.ngeom)) - {ground}
+    for mk in msg.markers:
+        assert mk.header.frame_id == 'world' and mk.header.stamp.nanosec == ns
+        p = mk.pose.position
+        np.testing.assert_allclose([p.x, p.y, p.z], d.geom_xpos[mk.id], atol=1e-12)
+        assert min(mk.scale.x, mk.scale.y, mk.scale.z) > 0 and mk.color.a == 1.0
+    raw = ts.serialize_cdr(msg, video.MARKER_TYPE)
+    assert len(ts.deserialize_cdr(raw, video.MARKER_TYPE).markers) == len(msg.markers)
