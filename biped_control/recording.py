@@ -145,7 +145,7 @@ def read_run(path: Path) -> dict:
     rosbags reads the MCAP file and deserializes the messages (the CDR bytes as received off
     the wire; rclpy's ``serialize_message`` pads a message with empty float64 sequences, such
     as foot_forces, with bytes rosbags rejects).  Topics match with or without their leading
-    ``/`` (bags written before BagWriter used absolute names).
+    ``/`` (older bags have relative names); other topics (imu, markers) are not decoded.
     """
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
@@ -153,7 +153,9 @@ def read_run(path: Path) -> dict:
     out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': [], 'tf': [], 'tb': [],
            'compensation': [], 'tc': []}
     with Reader(Path(path)) as r:
-        for conn, stamp, raw in r.messages():
+        used = [c for c in r.connections if c.topic.lstrip('/') in
+                ('joint_states', 'foot_forces', 'compensation', 'base_pose')]
+        for conn, stamp, raw in r.messages(connections=used):
             msg = typestore.deserialize_cdr(raw, conn.msgtype)
             topic = conn.topic.lstrip('/')
             if topic == 'joint_states':
