@@ -114,7 +114,7 @@ def test_parameters_from_the_params_file(synergy_file, tmp_path):
     from biped_control.params import default_config_path
     data = yaml.safe_load(default_config_path('nodes.yaml').read_text())
     data['/**']['ros__parameters']['synergy_file'] = str(synergy_file)
-    data['fg_r_knee']['ros__parameters']['window'] = 0.3
+    data['/**/fg_r_knee']['ros__parameters']['window'] = 0.3
     f = tmp_path / 'nodes.yaml'
     f.write_text(yaml.safe_dump(data))
     ctx = Context()

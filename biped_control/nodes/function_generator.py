@@ -27,7 +27,7 @@ Topics: subscribes ``/clock`` (rosgraph_msgs/Clock) and ``gait_command``
 (geometry_msgs/Vector3Stamped: x = S, y = T); publishes ``program/<joint>``
 (trajectory_msgs/JointTrajectory, QOS_PROGRAM).
 Run: ``ros2 run biped_control function_generator --ros-args -p joint:=l_knee
--p synergy_file:=out/synergy/level/synergy.npz``.
+-p synergy_file:=out/synergy/level_flat/synergy.npz``.
 """
 
 from __future__ import annotations

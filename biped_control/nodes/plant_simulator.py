@@ -54,7 +54,7 @@ state) it stops stepping, reports it (diagnostics ERROR, ``unstable`` in the res
 beyond ``limits.max_push_force`` (config/biped.yaml) are rejected and counted.
 
 Run: ``ros2 run biped_control plant_simulator --ros-args
--p synergy_file:=out/synergy/level/synergy.npz``.
+-p synergy_file:=out/synergy/level_flat/synergy.npz``.
 """
 
 from __future__ import annotations
