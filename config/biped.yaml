@@ -48,6 +48,10 @@ geometry:
 # forefoot (B on the left side of the foot, C on the right).  Positions are relative to the
 # nominal point N of the resultant force (the foot "centre" of Fig. 5); N lies n_ahead_of_ankle
 # in front of the ankle joint.  Eq. 35: s (F_Bz - F_Cz) = M_x,  d1 F_Az - d2 (F_Bz + F_Cz) = M_y.
+# The pads are the foot's only contacts, in the MuJoCo model and in the synthesis alike, so the
+# foot's whole load passes through them: the foot rolls on A after heel strike (phase a of
+# Fig. 5, the moment point +l1 = d1 behind N), stands on A, B, C (phase b), and rolls on the
+# line B-C at push-off (phase c, -l2 = d2 ahead of N); each pad rolls without slipping.
 transducers:
   n_ahead_of_ankle: 0.045   # m
   d1: 0.095                 # m, A lies d1 behind N
