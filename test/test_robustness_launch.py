@@ -40,7 +40,7 @@ def _graph_file(tmp_path, synergy_file, **kw):
 
 
 def _bad_npz(tmp_path, synergy_file, kind):
-    """Return a synergy file that is truncated, not a zip, or holds NaN coefficients."""
+    """Return a synergy file that is truncated, not a zip, or holds NaN accelerations."""
     p = tmp_path / f'{kind}.npz'
     raw = Path(synergy_file).read_bytes()
     if kind == 'truncated':
@@ -50,7 +50,7 @@ def _bad_npz(tmp_path, synergy_file, kind):
     else:
         with np.load(synergy_file) as z:
             arrays = {k: z[k] for k in z.files}
-        arrays['series_a'] = arrays['series_a'] * np.nan
+        arrays['ddphi'] = arrays['ddphi'] * np.nan
         np.savez(p, **arrays)
     return p
 

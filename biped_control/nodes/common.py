@@ -172,9 +172,9 @@ def load_synergy(path: str):
         if np.shape(getattr(syn, k)) != (n, n8):
             raise ValueError(f'{path}: {k} must have shape ({n}, {n8}), got '
                              f'{np.shape(getattr(syn, k))}')
-    if n < 2 or np.shape(syn.series_a0) != (n8,) or np.ndim(syn.series_a) != 2 \
-            or np.shape(syn.series_a)[1] != n8 or np.shape(syn.series_b) != np.shape(syn.series_a):
-        raise ValueError(f'{path}: the Fourier series do not describe the {n8} coordinates')
+    if n < 2 or np.shape(syn.contact) != (n, 2) or np.shape(syn.ddphi_end) != (2, n8):
+        raise ValueError(f'{path}: the contact phases or the end accelerations do not fit the '
+                         f'{n} samples of the {n8} coordinates')
     return syn
 
 
