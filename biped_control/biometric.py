@@ -61,13 +61,13 @@ from typing import Mapping
 import numpy as np
 from scipy.optimize import least_squares
 
+from .gait import LegProgram, leg_ik, smoothstep
 from .model import BipedModel
 from .params import ConfigError, get
 
 _DATA = Path(__file__).resolve().parent / 'data'
 WINTER_FILE = _DATA / 'winterA1_derived_sagittal_angles_2pct.csv'
-#: Winter's subject (the data file's source line): stride period, stance fraction.
-WINTER_PERIOD = 0.987
+#: Winter's subject (the data file's source line): stance, as a fraction of the stride.
 WINTER_STANCE = 0.594
 #: Cycle fractions: the swing foot takes its own pitch over SWING_IN after toe off and gives it
 #: back from SWING_OUT to heel strike.
@@ -117,23 +117,6 @@ def parse_biometric(d: Mapping, path: str) -> BiometricSpec:
     if not spec.foot_flat < spec.heel_off:
         raise ConfigError(f'{path}.heel_off: must be later than foot_flat ({spec.foot_flat})')
     return spec
-
-
-def smoothstep(x):
-    """Return the C3 septic step 35x^4 - 84x^5 + 70x^6 - 20x^7 on [0, 1] (clipped outside)."""
-    x = np.clip(x, 0.0, 1.0)
-    return x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3)
-
-
-def smoothstep_d(x, nu: int):
-    """Return the nu-th derivative (nu = 0, 1, 2) of :func:`smoothstep` at x (0 outside)."""
-    inside = (x > 0.0) & (x < 1.0)
-    x = np.clip(x, 0.0, 1.0)
-    if nu == 0:
-        return smoothstep(x)
-    if nu == 1:
-        return np.where(inside, 140.0 * x ** 3 * (1.0 - x) ** 3, 0.0)
-    return np.where(inside, 420.0 * x ** 2 * (1.0 - x) ** 2 * (1.0 - 2.0 * x), 0.0)
 
 
 class Periodic:
@@ -193,28 +176,6 @@ def _soft(x):
     return x - (7 * x ** 5 - 14 * x ** 6 + 10 * x ** 7 - 2.5 * x ** 8)
 
 
-def hermite7(u0: float, u1: float, y0, y1, u) -> np.ndarray:
-    """Return the septic Hermite curve on [u0, u1] matching value and 3 derivatives at the ends.
-
-    ``y0``, ``y1``: sequences (value, d1, d2, d3) with respect to u (each of shape (m,)).
-    """
-    h = u1 - u0
-    x = (np.asarray(u, dtype=float) - u0) / h
-    # basis of degree 7 on [0, 1]: solve for coefficients matching the 8 conditions
-    y0 = [np.asarray(v, dtype=float) * h ** k for k, v in enumerate(y0)]
-    y1 = [np.asarray(v, dtype=float) * h ** k for k, v in enumerate(y1)]
-    M = np.zeros((8, 8))
-    for k in range(4):
-        for j in range(8):
-            if j >= k:
-                M[k, j] = math.factorial(j) / math.factorial(j - k) * (0.0 ** (j - k))
-                M[4 + k, j] = math.factorial(j) / math.factorial(j - k)
-    rhs = np.stack(y0 + y1)
-    coef = np.linalg.solve(M, rhs)                        # (8, m)
-    powers = np.stack([x ** j for j in range(8)], axis=-1)
-    return powers @ coef
-
-
 class RollingFoot:
     """The program's foot pitch and the rolling contact of a stance foot (leg plane x, z)."""
 
@@ -240,7 +201,7 @@ class RollingFoot:
         return np.stack([cx - (px * c + pz * s), cz - (-px * s + pz * c)], axis=-1)
 
 
-class BiometricProgram:
+class BiometricProgram(LegProgram):
     """The prescribed leg synergy beta_d(t; S, T) of level walking from biometric data.
 
     Same interface as :class:`biped_control.gait.KinematicProgram`.  Time t runs from the left
@@ -252,12 +213,7 @@ class BiometricProgram:
     def __init__(self, bm: BipedModel, spec, S: float = 1.0, T: float | None = None,
                  samples: int = 2048, harmonics: int = 100):
         """Build the program for step-length parameter ``S`` and period ``T`` (eq. 46)."""
-        if not (math.isfinite(S) and S > 0):
-            raise ValueError(f'S must be a positive number, got {S}')
-        self.bm, self.spec, self.S = bm, spec, float(S)
-        self.T = float(spec.period if T is None else T)
-        if not (math.isfinite(self.T) and self.T > 0):
-            raise ValueError(f'T must be a positive number, got {T}')
+        self._set_parameters(bm, spec, S, T)
         b = spec.biometric
         self.bio = b
         self.half = self.T / 2
@@ -276,41 +232,13 @@ class BiometricProgram:
         n = samples + samples % 2
         self._n = n
         self.u = np.arange(n) / n
-        self._build_angles()
         self._fit_pelvis()
         self._build_joints()
-        q = self.q_left
-        c = np.fft.rfft(q, axis=0)[:harmonics + 1] / n
-        self._a0 = c[0].real
-        self._ab = np.concatenate([2 * c[1:].real, -2 * c[1:].imag], axis=0)
-        self._k = np.arange(1, harmonics + 1) * (2 * np.pi / self.T)
-        self.harmonics = harmonics
-        self.fit_error = float(np.max(np.abs(self._series(self.u * self.T)[0] - q)))
+        self._set_series(self.u * self.T, self.q_left, harmonics)
         self.refine_history = []
         self.zmp_law = RollingZmpLaw(self)
 
     # ------------------------------------------------------------------ construction
-    def _build_angles(self):
-        """Fix the foot's flat reference: the data's mean foot angle over phase b."""
-        b = self.bio
-        fd = self.reference['foot'](self.u)
-        flat = (self.u >= b.foot_flat) & (self.u <= b.heel_off)
-        self._flat_ref = float(np.mean(fd[flat]))
-
-    def flat_window(self, u, nu: int = 0) -> np.ndarray:
-        """Return the C3 window (or its nu-th u-derivative): 1 on phase b, 0 away from it."""
-        b = self.bio
-        u = np.mod(np.asarray(u, dtype=float), 1.0)
-        d = b.flat_blend
-        rise = smoothstep_d((u - (b.foot_flat - d)) / d, nu) / d ** nu
-        fall = smoothstep_d((u - b.heel_off) / d, nu) / d ** nu
-        return rise - fall
-
-    def _fk_ankle(self, thigh, shank) -> np.ndarray:
-        """Return the ankle relative to the hip for thigh/shank angles to the vertical."""
-        return np.stack([self.l1 * np.sin(thigh) + self.l2 * np.sin(shank),
-                         -(self.l1 * np.cos(thigh) + self.l2 * np.cos(shank))], axis=-1)
-
     def _data_at(self, u) -> tuple:
         """Return the program's data angles (thigh, shank, knee, foot pitch) at any real u.
 
@@ -348,13 +276,10 @@ class BiometricProgram:
         rho = -S * (fd(u) - off)
         return th, th - kn, kn, rho
 
-    def _pelvis_of_left(self, u) -> np.ndarray:
-        """Return P_L(u): the pelvis with which the left stance leg has the data's angles.
-
-        The leg stands on its rolling foot in its footprint (continued around its stance).
-        """
-        th, sh, _, rho = self._data_at(u)
-        return self._stance_ankle(u, rho) - self._fk_ankle(th, sh)
+    def _fk_ankle(self, thigh, shank) -> np.ndarray:
+        """Return the ankle relative to the hip for thigh/shank angles to the vertical."""
+        return np.stack([self.l1 * np.sin(thigh) + self.l2 * np.sin(shank),
+                         -(self.l1 * np.cos(thigh) + self.l2 * np.cos(shank))], axis=-1)
 
     def _stance_ankle(self, u, rho) -> np.ndarray:
         """Return the stance ankle (x, z) at u on the rolling foot (heel pivot before mid-flat)."""
@@ -487,7 +412,6 @@ class BiometricProgram:
         self.closure_error = float(np.max(np.hypot(cl[:, 0], cl[:, 1])))
         c = self._corrections(sol.x, uu)
         self.correction_max_deg = [float(np.degrees(np.max(np.abs(c[:, k])))) for k in range(3)]
-        self.fit_evaluations = int(sol.nfev)
 
     def _build_joints(self):
         """Sample the corrected angles and make the support exchange exact.
@@ -517,7 +441,7 @@ class BiometricProgram:
         sig = np.where(uw < 0.5, smoothstep(x), 1.0 - smoothstep(x - 1.0))
         Pt = PL + sig[:, None] * (PR - PL)
         d = self._stance_ankle(uw, rho[win]) - Pt
-        th_new, kn_new = _ik(d[:, 0], -d[:, 1], self.l1, self.l2)
+        th_new, kn_new = leg_ik(d[:, 0], -d[:, 1], self.l1, self.l2)[:2]
         self.closure_fix_deg = float(np.degrees(max(np.max(np.abs(th_new - th[win])),
                                                     np.max(np.abs(kn_new - kn[win])))))
         th[win], kn[win] = th_new, kn_new
@@ -531,8 +455,6 @@ class BiometricProgram:
         Pr = self._stance_pelvis_from(th[ds], th[ds] - kn[ds], rho[ds], u[ds])
         self.closure_error = float(np.max(np.hypot(*(Pf - Pr).T)))
         self.rho = rho
-        self.rho_data = self._data_at(u)[3]
-        self.beta_thigh, self.beta_knee = self._data_at(u)[0], self._data_at(u)[2]
         self.q_left = np.stack([th, kn, kn - th - rho], axis=1)
 
     def _stance_pelvis_from(self, th, sh, rho, v) -> np.ndarray:
@@ -551,34 +473,6 @@ class BiometricProgram:
         return np.stack([x, z], axis=-1)
 
     # ------------------------------------------------------------------ evaluation
-    def _series(self, t) -> tuple:
-        """Return the left leg's (hip, knee, ankle) and two derivatives at times t."""
-        tt = np.asarray(t, dtype=float)
-        ph = np.multiply.outer(tt, self._k)
-        cs, sn = np.cos(ph), np.sin(ph)
-        K = len(self._k)
-        a, b = self._ab[:K], self._ab[K:]
-        k = self._k
-        q = self._a0 + cs @ a + sn @ b
-        dq = sn @ (-k[:, None] * a) + cs @ (k[:, None] * b)
-        ddq = -(cs @ (k[:, None] ** 2 * a) + sn @ (k[:, None] ** 2 * b))
-        return q, dq, ddq
-
-    def legs_all(self, t) -> tuple:
-        """Return the six program joints (PROGRAM_JOINTS order) and their two derivatives at t."""
-        tt = np.asarray(t, dtype=float)
-        both = np.stack([tt, tt + self.half], axis=-1)
-        q, dq, ddq = self._series(both)
-        out = []
-        for x in (q, dq, ddq):
-            x = x[..., ::-1]
-            out.append(x.reshape(*x.shape[:-2], 6))
-        return tuple(out)
-
-    def legs(self, t, nu: int = 0) -> np.ndarray:
-        """Return the six program joints or their nu-th derivative at t."""
-        return self.legs_all(t)[nu]
-
     def foot_pitch(self, t, nu: int = 0) -> np.ndarray:
         """Return the left foot's planned pitch (toe down > 0) or its nu-th time derivative."""
         if not hasattr(self, '_rho_series'):
@@ -607,11 +501,6 @@ class BiometricProgram:
         pts = [self.t_ds, b.foot_flat * self.T, b.heel_off * self.T] + law.switch_edges()
         return sorted({float(x) for x in pts if 0 < x < self.half})
 
-    def anchor(self, t: float) -> tuple:
-        """Return (half-step index k, anchor side, anchor sole position, local time) at t."""
-        k = int(math.floor(t / self.half + 1e-12))
-        return k, ('l' if k % 2 == 0 else 'r'), self.anchor_position(k), t - k * self.half
-
     def anchor_position(self, k: int) -> np.ndarray:
         """Return the world position of the footprint point N of half step k's anchor foot."""
         y = self.width / 2 if k % 2 == 0 else -self.width / 2
@@ -629,13 +518,6 @@ class BiometricProgram:
             out[i] = self.anchor_position(int(kk)) + p
         return out
 
-    def zmp_half(self, tau, side: str = 'l') -> np.ndarray:
-        """Return the ZMP relative to the anchor's sole point at local time tau of a half step."""
-        p = self.zmp_law(tau)
-        if side == 'r':
-            p = p * np.array([1.0, -1.0, 1.0])
-        return p
-
     def pelvis(self, t) -> np.ndarray:
         """Return the planned hip-centre (x, z) at times t (world x: footprint N frame)."""
         u = np.atleast_1d(np.asarray(t, dtype=float)) / self.T
@@ -652,22 +534,6 @@ class BiometricProgram:
         return 0.5 * float(np.ptp(self.pelvis_path[:, 1]))
 
     com_height = hip_height
-
-    @property
-    def speed(self) -> float:
-        """Mean walking speed, m/s."""
-        return self.step / self.half
-
-
-def _ik(dx: np.ndarray, dz: np.ndarray, l1: float, l2: float) -> tuple:
-    """Return (thigh angle to the vertical, knee flexion) for the ankle at (dx ahead, dz below)."""
-    d2 = dx * dx + dz * dz
-    d = np.sqrt(d2)
-    c_knee = np.clip((l1 * l1 + l2 * l2 - d2) / (2 * l1 * l2), -1.0, 1.0)
-    knee = np.pi - np.arccos(c_knee)
-    gamma = np.arctan2(dx, dz)
-    delta = np.arccos(np.clip((l1 * l1 + d2 - l2 * l2) / (2 * l1 * d), -1.0, 1.0))
-    return gamma + delta, knee
 
 
 class RollingZmpLaw:

@@ -340,7 +340,83 @@ class _Plan:
     q_left: np.ndarray     # (n, 3) left hip, knee, ankle pitch
 
 
-class KinematicProgram:
+class LegProgram:
+    """What every kinematic program shares: its Fourier series, the legs, the anchor.
+
+    A subclass sets ``T``, ``half``, ``step`` and ``anchor_position`` and calls
+    :meth:`_set_series` with the left leg's samples over one period.
+    """
+
+    def _set_parameters(self, bm: BipedModel, spec: GaitSpec, S: float, T) -> None:
+        """Set the model, the gait and eq. 46's parameters S and T (default: the gait's T0)."""
+        if not (math.isfinite(S) and S > 0):
+            raise ValueError(f'S must be a positive number, got {S}')
+        self.bm, self.spec, self.S = bm, spec, float(S)
+        self.T = float(spec.period if T is None else T)
+        if not (math.isfinite(self.T) and self.T > 0):
+            raise ValueError(f'T must be a positive number, got {T}')
+        self.half = self.T / 2
+
+    def _set_series(self, t: np.ndarray, q_left: np.ndarray, harmonics: int) -> None:
+        """Fit the program: ``harmonics`` harmonics of the left leg's uniform samples."""
+        n = len(t)
+        c = np.fft.rfft(q_left, axis=0)[:harmonics + 1] / n
+        self._a0 = c[0].real
+        self._ab = np.concatenate([2 * c[1:].real, -2 * c[1:].imag], axis=0)   # (2K, 3)
+        self._k = np.arange(1, harmonics + 1) * (2 * np.pi / self.T)
+        self.harmonics = harmonics
+        self.fit_error = float(np.max(np.abs(self._series(t)[0] - q_left)))
+
+    def _series(self, t) -> tuple:
+        """Return the left leg's (hip, knee, ankle) and two derivatives at times t."""
+        tt = np.asarray(t, dtype=float)
+        ph = np.multiply.outer(tt, self._k)              # (..., K)
+        cs, sn = np.cos(ph), np.sin(ph)
+        K = len(self._k)
+        a, b = self._ab[:K], self._ab[K:]
+        k = self._k
+        q = self._a0 + cs @ a + sn @ b
+        dq = sn @ (-k[:, None] * a) + cs @ (k[:, None] * b)
+        ddq = -(cs @ (k[:, None] ** 2 * a) + sn @ (k[:, None] ** 2 * b))
+        return q, dq, ddq
+
+    def legs_all(self, t) -> tuple:
+        """Return the six program joints (PROGRAM_JOINTS order) and their two derivatives at t.
+
+        ``t`` may be a scalar (each of shape (6,)) or an array (each of shape (n, 6)).
+        """
+        tt = np.asarray(t, dtype=float)
+        both = np.stack([tt, tt + self.half], axis=-1)      # left, right (half a period later)
+        q, dq, ddq = self._series(both)                     # (..., 2, 3)
+        out = []
+        for x in (q, dq, ddq):
+            x = x[..., ::-1]                                # (ankle, knee, hip)
+            out.append(x.reshape(*x.shape[:-2], 6))
+        return tuple(out)
+
+    def legs(self, t, nu: int = 0) -> np.ndarray:
+        """Return the six program joints (PROGRAM_JOINTS order) or their nu-th derivative at t."""
+        return self.legs_all(t)[nu]
+
+    def anchor(self, t: float) -> tuple:
+        """Return (half-step index k, anchor side, anchor sole position, local time) at t."""
+        k = int(math.floor(t / self.half + 1e-12))
+        return k, ('l' if k % 2 == 0 else 'r'), self.anchor_position(k), t - k * self.half
+
+    def zmp_half(self, tau, side: str = 'l') -> np.ndarray:
+        """Return the ZMP relative to the anchor's sole point at local time tau of a half step."""
+        p = self.zmp_law(tau)
+        if side == 'r':
+            p = p * np.array([1.0, -1.0, 1.0])
+        return p
+
+    @property
+    def speed(self) -> float:
+        """Mean walking speed, m/s."""
+        return self.step / self.half
+
+
+class KinematicProgram(LegProgram):
     """The prescribed leg synergy beta_d(t; S, T) of one gait type, with its ZMP law.
 
     Time t runs from the left heel strike.  The half step k covers [k T/2, (k+1) T/2); its anchor
@@ -351,12 +427,7 @@ class KinematicProgram:
     def __init__(self, bm: BipedModel, spec: GaitSpec, S: float = 1.0, T: float | None = None,
                  samples: int = 2048, harmonics: int = 100):
         """Synthesize the program for step-length parameter ``S`` and period ``T`` (eq. 46)."""
-        if not (math.isfinite(S) and S > 0):
-            raise ValueError(f'S must be a positive number, got {S}')
-        self.bm, self.spec, self.S = bm, spec, float(S)
-        self.T = float(spec.period if T is None else T)
-        if not (math.isfinite(self.T) and self.T > 0):
-            raise ValueError(f'T must be a positive number, got {T}')
+        self._set_parameters(bm, spec, S, T)
         self.half = self.T / 2
         self.step = self.S * spec.step_length
         self.rise = spec.rise
@@ -386,14 +457,7 @@ class KinematicProgram:
         self._harmonics = harmonics
         self._plan = self._synthesize()
         # the program: a Fourier series of the left leg's joints (C-infinity, periodic in T)
-        n = len(self._plan.t)
-        c = np.fft.rfft(self._plan.q_left, axis=0)[:harmonics + 1] / n
-        self._a0 = c[0].real
-        self._ab = np.concatenate([2 * c[1:].real, -2 * c[1:].imag], axis=0)   # (2K, 3)
-        self._k = np.arange(1, harmonics + 1) * (2 * np.pi / self.T)
-        self.harmonics = harmonics
-        q_fit = self._series(self._plan.t)[0]
-        self.fit_error = float(np.max(np.abs(q_fit - self._plan.q_left)))
+        self._set_series(self._plan.t, self._plan.q_left, harmonics)
 
     def leg_reach(self) -> float:
         """Return thigh + shank length (hip to ankle, fully extended)."""
@@ -600,42 +664,6 @@ class KinematicProgram:
         return np.concatenate([low, low]) + rise_t
 
     # --- evaluation ----------------------------------------------------------------------
-    def _series(self, t) -> tuple:
-        """Return the left leg's (hip, knee, ankle) and two derivatives at times t."""
-        tt = np.asarray(t, dtype=float)
-        ph = np.multiply.outer(tt, self._k)              # (..., K)
-        cs, sn = np.cos(ph), np.sin(ph)
-        K = len(self._k)
-        a, b = self._ab[:K], self._ab[K:]
-        k = self._k
-        q = self._a0 + cs @ a + sn @ b
-        dq = sn @ (-k[:, None] * a) + cs @ (k[:, None] * b)
-        ddq = -(cs @ (k[:, None] ** 2 * a) + sn @ (k[:, None] ** 2 * b))
-        return q, dq, ddq
-
-    def legs_all(self, t) -> tuple:
-        """Return the six program joints (PROGRAM_JOINTS order) and their two derivatives at t.
-
-        ``t`` may be a scalar (each of shape (6,)) or an array (each of shape (n, 6)).
-        """
-        tt = np.asarray(t, dtype=float)
-        both = np.stack([tt, tt + self.half], axis=-1)      # left, right (half a period later)
-        q, dq, ddq = self._series(both)                     # (..., 2, 3)
-        out = []
-        for x in (q, dq, ddq):
-            x = x[..., ::-1]                                # (ankle, knee, hip)
-            out.append(x.reshape(*x.shape[:-2], 6))
-        return tuple(out)
-
-    def legs(self, t, nu: int = 0) -> np.ndarray:
-        """Return the six program joints (PROGRAM_JOINTS order) or their nu-th derivative at t."""
-        return self.legs_all(t)[nu]
-
-    def anchor(self, t: float) -> tuple:
-        """Return (half-step index k, anchor side, anchor sole position, local time) at t."""
-        k = int(math.floor(t / self.half + 1e-12))
-        return k, ('l' if k % 2 == 0 else 'r'), self.anchor_position(k), t - k * self.half
-
     def anchor_position(self, k: int) -> np.ndarray:
         """Return the world position of the nominal sole point N of half step k's anchor foot."""
         y = self.width / 2 if k % 2 == 0 else -self.width / 2
@@ -654,13 +682,6 @@ class KinematicProgram:
             out[sel] = self.anchor_position(int(kk)) + p * np.array([1.0, sgn, 1.0])
         return out
 
-    def zmp_half(self, tau, side: str = 'l') -> np.ndarray:
-        """Return the ZMP relative to the anchor's sole point at local time tau of a half step."""
-        p = self.zmp_law(tau)
-        if side == 'r':
-            p = p * np.array([1.0, -1.0, 1.0])
-        return p
-
     def left_foot(self, t) -> tuple:
         """Return the left ankle joint (x, z) in the leg plane and the foot's toe-down pitch."""
         return self._ankle_left(np.mod(np.atleast_1d(np.asarray(t, dtype=float)), self.T))
@@ -677,11 +698,6 @@ class KinematicProgram:
                          for i in range(2)], axis=1)
         world = np.array([-self.n_ahead, 0.0])    # the plan's x is about the left ankle at t = 0
         return base + np.stack([2 * self.step * k, 2 * self.rise * k], axis=1) + world
-
-    @property
-    def speed(self) -> float:
-        """Mean walking speed, m/s."""
-        return self.step / self.half
 
     def phase(self, tau: float) -> str:
         """Return the anchor foot's contact phase at local time tau: always flat here."""
