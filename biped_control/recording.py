@@ -24,6 +24,8 @@ synergy, the measured ZMP against the support polygon, and the psi-theta phase p
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 
 import numpy as np
@@ -237,26 +239,53 @@ def zmp_tracking(run: dict, syn, bm) -> dict:
             'ticks_without_support': int(np.sum(~np.isfinite(err)))}
 
 
-def zmp_plot(run: dict, syn, bm, folder: Path) -> None:
-    """Plot the measured ZMP path against the prescribed law and the pad triangles."""
+def zmp_plot(run: dict, syn, bm, folder: Path, window: float = 1.2, panels: int = 6) -> None:
+    """Plot the measured ZMP against the prescribed law and the loaded pad triangles.
+
+    One panel per ``window`` metres of the walk (a window that follows the walker, at most
+    ``panels`` of them, spread over the run), at equal scale, so that a step is readable.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     z = measured_zmp(run, bm)
-    fig, ax = plt.subplots(figsize=(12, 3.6))
-    step = max(1, len(z['pads']) // 60)
-    for i in range(0, len(z['pads']), step):
-        for side in (0, 1):
-            tri = z['pads'][i, 3 * side:3 * side + 3]
-            if z['loaded'][i, 3 * side:3 * side + 3].any():
-                ax.fill(tri[:, 0], tri[:, 1], color='tab:blue', alpha=0.04)
-    ax.plot(z['zmp'][:, 0], z['zmp'][:, 1], 'k-', lw=1, label='measured ZMP (pad forces)')
-    ax.set_aspect('equal')
-    ax.set_xlabel('x [m]')
-    ax.set_ylabel('y [m]')
-    ax.set_title('ZMP path against the support triangles A-B-C of the loaded feet')
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    T, ns = syn.period, len(syn.t)
+    stride = 2.0 * (syn.anchor_pos[ns // 2] - syn.anchor_pos[0])
+    stride[1:] = 0.0
+    t = np.asarray(run['t'])
+    idx = np.minimum(((t % T) / T * ns).astype(int), ns - 1)
+    law = syn.zmp[idx] + np.floor(t / T)[:, None] * stride
+    x = z['zmp'][:, 0]
+    good = np.isfinite(x)
+    x0, x1 = (float(np.nanmin(x)), float(np.nanmax(x))) if good.any() else (0.0, window)
+    starts = np.arange(x0, max(x1, x0 + 1e-9), window)
+    if len(starts) > panels:
+        starts = starts[np.linspace(0, len(starts) - 1, panels).round().astype(int)]
+    cols = 2 if len(starts) > 1 else 1
+    rows = int(math.ceil(len(starts) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 2.6 * rows), squeeze=False)
+    for a, xs in zip(axes.ravel(), starts):
+        inside = (law[:, 0] >= xs - 0.3) & (law[:, 0] <= xs + window + 0.3)
+        for i in np.nonzero(inside)[0][::max(1, int(inside.sum()) // 40)]:
+            for side in (0, 1):
+                tri = z['pads'][i, 3 * side:3 * side + 3]
+                if z['loaded'][i, 3 * side:3 * side + 3].any():
+                    a.fill(tri[:, 0], tri[:, 1], color='tab:blue', alpha=0.05)
+        a.plot(law[:, 0], law[:, 1], 'r-', lw=1.5, alpha=0.6, label='prescribed ZMP law')
+        a.plot(x, z['zmp'][:, 1], 'k-', lw=0.8, label='measured ZMP (pad forces)')
+        a.set_xlim(xs, xs + window)
+        sel = (x >= xs) & (x <= xs + window)
+        ys = np.concatenate([z['zmp'][sel, 1], law[inside, 1], [-0.15, 0.15]])
+        a.set_ylim(float(np.nanmin(ys)) - 0.05, float(np.nanmax(ys)) + 0.05)
+        a.set_aspect('equal')
+        a.set_xlabel('x [m]')
+        a.set_ylabel('y [m]')
+        a.grid(alpha=0.3)
+    for a in axes.ravel()[len(starts):]:
+        a.axis('off')
+    axes[0, 0].legend(fontsize=7, loc='upper left')
+    fig.suptitle('ZMP against the law and the support triangles A-B-C of the loaded feet '
+                 f'({window:g} m per panel)')
     fig.tight_layout()
     fig.savefig(folder / 'zmp_path.png', dpi=100)
     plt.close(fig)

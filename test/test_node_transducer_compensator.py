@@ -336,8 +336,9 @@ def test_synced_compensator_takes_the_inputs_of_its_tick(rclpy_context, synergy_
     states.publish(_states(syn, t))
     fb.publish(feedback)
     imu.publish(later)
-    ex.spin_once(timeout_sec=0.2)
-    assert spin_until(ex, lambda: cn.counters['rejected_messages'] == 0) and not got
+    spin_until(ex, lambda: bool(got), timeout=0.5)           # all three delivered by now
+    assert not got, 'dM was computed before the imu of its own tick arrived'
+    assert cn.counters['rejected_messages'] == 0
     imu.publish(now_imu)                                     # the tick is complete now
     assert spin_until(ex, lambda: len(got) == 1)
     assert _ns(got[0].header.stamp) == int(round(t * 1e9))

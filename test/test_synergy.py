@@ -29,7 +29,7 @@ from biped_control.zmp import ZmpDynamics
 
 PSI, THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
 CASES = [('level', 1.0, None), ('level', 0.8, None), ('level', 1.2, None),
-         ('upstairs', 1.0, None), ('downstairs', 1.0, None)]
+         ('upstairs', 1.0, None), ('downstairs', 1.0, None), ('level_flat', 1.0, None)]
 
 
 @pytest.fixture(scope='module')
