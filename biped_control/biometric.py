@@ -36,13 +36,18 @@ beta_d(t) = S beta°_d(t / T) (eq. 46).  This module builds that algorithm for l
    transducers of Fig. 9 sit where the foot's load passes), and each pad rolls without slipping
    as in the MuJoCo model.  The foot's pitch follows the data outside phase b and is exactly
    zero in it (C3 blends of width ``flat_blend``).
-4. **The pelvis** is the level hip-centre path with which the stance leg, standing on that
-   rolling foot, best reproduces the data (least squares over the stance of both legs, the
-   path periodic with one step per half period, ``pelvis_harmonics`` harmonics); the step
-   length follows.  No dynamics enters: the upper body's compensating motion is computed
-   afterwards from the ZMP equations (biped_control.synergy).
-5. **The swing leg** follows the data, blended in joint space (septic Hermite) from the angles
-   of the stance fit at toe off to those at the next heel strike.
+4. **Closing the double support.** Each stance leg with the data's angles, on its rolling
+   foot, carries the (level) pelvis along a path of its own; in the double support the two
+   legs' paths do not meet on a rigid foot with these segment lengths.  The thigh and knee get
+   smooth periodic corrections (``correction_harmonics`` quintic B-splines) and the toe phase
+   some extra heel rise, by least squares: the closure (``closure_weight``), the corrections,
+   their accelerations (``acc_weight``), the pelvis accelerations (``pelvis_weight`` against
+   ``pelvis_accel``), the joint accelerations at most ACC_BOUND times Winter's.  The step
+   length is an unknown of the fit.  In the swing the foot's pitch takes the knee-thigh
+   correction, so that the ankle keeps the data's angle.  The support exchange is then made
+   exact by inverse kinematics (:meth:`BiometricProgram._build_joints`).  No dynamics enters:
+   the upper body's compensating motion is computed afterwards from the ZMP equations
+   (biped_control.synergy).
 
 The program (``legs_all``) is the Fourier series of the resulting joint angles over the period;
 the ZMP law of the half step (:class:`RollingZmpLaw`) puts the ZMP at the support point of each

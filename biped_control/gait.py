@@ -14,7 +14,12 @@
 
 """The kinematic algorithm: the prescribed leg synergy and its ZMP law (Figs. 2, 4, 5, 6; eq. 46).
 
-What the paper does, and what we do (docs/gait.md has the long form):
+This module reads the gaits of config/gait.yaml (:func:`load_gait`) and builds their programs
+(:func:`make_program`).  Level walking comes from biometric data (biped_control.biometric); the
+footprint-path synthesis below serves the stairs, which have no measured curves, and
+``level_flat``, the former level gait on flat feet that the node graph walks for now.
+
+What the paper does, and what the footprint-path synthesis does (docs/gait.md):
 
 * Paper: the leg angles beta_d(t) are taken from biometric data (Fig. 4) and scaled by eq. 46,
   beta_d(t) = S beta°_d(t/T); the ZMP "jumps" heel -> centre -> toes at t_ab, t_bc within the
