@@ -79,6 +79,9 @@ WINTER_STANCE = 0.594
 SWING_IN = 0.2
 #: Cycle fraction either side of a heel strike over which the support exchange is made exact.
 CLOSURE_TAPER = 0.09
+#: m, the height of the swing foot's pads above the ground that the fit asks for in mid-swing
+#: (a soft bound: what it reaches is ``swing_clearance``, about 1 cm).
+SWING_CLEARANCE = 0.012
 #: The joint accelerations of the program are kept below this multiple of Winter's peaks.
 ACC_BOUND = 1.5
 SWING_OUT = 0.84
@@ -312,8 +315,9 @@ class BiometricProgram(LegProgram):
         # in the swing the foot's pitch is free: it takes the knee-thigh correction, so that
         # the ankle keeps the data's angle there (w faded in after toe off and out before heel
         # strike, where the foot meets the ground)
-        bump = bumps @ params[1 + 2 * K:3 + 2 * K]
-        out[:, 2] = (1.0 - w) * bump + w * (out[:, 1] - out[:, 0])
+        bump = bumps[:, :2] @ params[1 + 2 * K:3 + 2 * K]
+        out[:, 2] = (1.0 - w) * bump + w * (out[:, 1] - out[:, 0]) \
+            + bumps[:, 2:] @ params[3 + 2 * K:5 + 2 * K]
         return out
 
     def _grid(self, u: np.ndarray) -> tuple:
@@ -331,7 +335,7 @@ class BiometricProgram(LegProgram):
         return hit
 
     def _toe_bumps(self, u) -> np.ndarray:
-        """Return the shapes (n, 2) of the extra toe-phase heel rise the fit may add."""
+        """Return the shapes (n, 4) of the extra toe-phase heel rise and swing-foot pitch."""
         um = np.mod(np.asarray(u, dtype=float), 1.0)
         a, b = self.bio.heel_off, self.u_to
         m = 0.5 * (a + b)
@@ -340,7 +344,13 @@ class BiometricProgram(LegProgram):
         fade = 1.0 - smoothstep((um - w0) / (SWING_OUT - w0))
         x1 = smoothstep((um - a) / (b - a))
         x2 = smoothstep((um - m) / (b - m))
-        return np.stack([x1 * fade, x2 * fade], axis=-1)
+        # and two shapes of swing-foot pitch (zero with 3 derivatives at toe off and heel
+        # strike) with which the fit keeps the swing foot off the ground
+        y = np.clip((um - b) / (1.0 - b), 0.0, 1.0)
+        s1 = 256.0 * y ** 4 * (1.0 - y) ** 4
+        y2 = np.clip((um - b) / (0.5 * (1.0 - b)), 0.0, 1.0)
+        s2 = 256.0 * y2 ** 4 * (1.0 - y2) ** 4
+        return np.stack([x1 * fade, x2 * fade, s1, s2], axis=-1)
 
     def _angles(self, params: np.ndarray, u: np.ndarray) -> tuple:
         """Return the program's (thigh, shank, knee, foot pitch) of the left leg at u."""
@@ -350,6 +360,22 @@ class BiometricProgram(LegProgram):
         th = th + c[:, 0]
         kn = kn + c[:, 1]
         return th, th - kn, kn, rho + c[:, 2]
+
+    def _swing_clearance(self, params: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Return the height above the ground of the lowest pad of the left foot in its swing.
+
+        At u (in the swing) the right foot stands in its footprint one step ahead of the left
+        one's: the pelvis is the right stance chain's (the left's at u - 1/2, moved by L), and
+        the left foot hangs from it on the left leg's angles.
+        """
+        th, sh, _, rho = self._angles(params, u)
+        P = self._stance_pelvis(params, u - 0.5) + np.array([float(params[0]), 0.0])
+        ank = P + self._fk_ankle(th, sh)
+        c, s = np.cos(rho), np.sin(rho)
+        low = np.full(len(u), np.inf)
+        for px, pz in (self.foot.heel, self.foot.toe):
+            low = np.minimum(low, ank[:, 1] + (-px * s + pz * c) - self.foot.r)
+        return low
 
     def _stance_pelvis(self, params: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return the pelvis given by the left leg standing in its footprint at phase v."""
@@ -381,6 +407,7 @@ class BiometricProgram(LegProgram):
         q_data = np.stack([d_uu[0], d_uu[2], d_uu[2] - d_uu[0] - d_uu[3]], axis=1)
         acc_data = (np.roll(q_data, -1, axis=0) - 2 * q_data + np.roll(q_data, 1, axis=0)) * m * m
         uh = np.linspace(-0.02, 0.52, 270)             # the stance chain's half step, and a bit
+        usw = np.linspace(self.u_to + 0.08, 0.92, 200)   # the left leg's mid-swing
         duh = uh[1] - uh[0]
 
         def closure(params):
@@ -394,23 +421,31 @@ class BiometricProgram(LegProgram):
             c = self._corrections(params, uu)
             r.append(c[:, :2].ravel())
             r.append(c[:, 1] - c[:, 0] - c[:, 2])          # the ankle's deviation
-            r.append(0.3 * params[1 + 2 * K:3 + 2 * K])
+            r.append(0.3 * params[1 + 2 * K:5 + 2 * K])
             cc = np.stack([c[:, 0], c[:, 1], c[:, 1] - c[:, 0] - c[:, 2]], axis=1)
             acc = (np.roll(cc, -1, axis=0) - 2 * cc + np.roll(cc, 1, axis=0)) * m * m
             r.append(b.acc_weight * (acc / (S * peak)).ravel())
             tot = np.abs(acc + acc_data) / (S * peak)          # the program's accelerations
             r.append(10.0 * np.maximum(0.0, tot - 0.95 * ACC_BOUND).ravel())
             r.append(1e3 * np.maximum(0.0, math.radians(0.5) - (kn_data + c[:, 1])))
+            if clear[0]:
+                r.append(100.0 * np.maximum(0.0, SWING_CLEARANCE
+                                          - self._swing_clearance(params, usw)))
+            else:
+                r.append(np.zeros(len(usw)))
             P = self._stance_pelvis(params, uh)
             # at the base gait's period: the fit is the same for every T (eq. 46: t / T only)
             Pdd = np.diff(P, 2, axis=0) / (duh * self.spec.period) ** 2
             r.append(b.pelvis_weight * (Pdd / (9.81 * b.pelvis_accel)).ravel())
             return np.concatenate(r)
 
-        p0 = np.zeros(3 + 2 * K)
+        p0 = np.zeros(5 + 2 * K)
         P0 = self._stance_pelvis(p0, np.array([0.0, 0.5]))
         p0[0] = float(P0[1, 0] - P0[0, 0])
+        clear = [False]            # first without the swing clearance, then with it from there
         sol = least_squares(residual, p0, method='lm', xtol=1e-14, ftol=1e-14, max_nfev=20000)
+        clear[0] = True
+        sol = least_squares(residual, sol.x, method='lm', xtol=1e-14, ftol=1e-14, max_nfev=20000)
         self._params = sol.x
         self.step = float(sol.x[0])
         cl = closure(sol.x)
@@ -447,6 +482,8 @@ class BiometricProgram(LegProgram):
         Pt = PL + sig[:, None] * (PR - PL)
         d = self._stance_ankle(uw, rho[win]) - Pt
         th_new, kn_new = leg_ik(d[:, 0], -d[:, 1], self.l1, self.l2)[:2]
+        usw = np.linspace(self.u_to + 0.08, 0.92, 200)
+        self.swing_clearance = float(np.min(self._swing_clearance(p, usw)))
         self.closure_fix_deg = float(np.degrees(max(np.max(np.abs(th_new - th[win])),
                                                     np.max(np.abs(kn_new - kn[win])))))
         th[win], kn[win] = th_new, kn_new

@@ -552,6 +552,7 @@ def synthesize(bm: BipedModel, prog: KinematicProgram, opts: SolverOptions | Non
     if prog.spec.biometric is not None:
         meta['biometric'] = {'closure_error_m': prog.closure_error,
                              'exchange_correction_deg': prog.closure_fix_deg,
+                             'midswing_clearance_m': prog.swing_clearance,
                              'correction_max_deg': prog.correction_max_deg,
                              'zmp_centre_m': prog.zmp_law.centre,
                              't_ab_s': prog.zmp_law.t_ab, 't_bc_s': prog.zmp_law.t_bc,

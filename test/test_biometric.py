@@ -109,6 +109,22 @@ def test_the_stance_foot_rolls_heel_flat_toes(bm, prog):
         assert np.allclose(Rp, np.eye(3), atol=1e-12)
 
 
+def test_the_swing_foot_clears_the_ground(bm, prog):
+    """In mid-swing every pad of the swing foot is at least 5 mm above the ground (MuJoCo)."""
+    r = bm.params.transducers.radius
+    zd = ZmpDynamics(bm)
+    sites = [zd.m.site(f'r_site_{p}').id for p in 'ABC']
+    a0 = prog.anchor_position(0)
+    low = []
+    # the right foot swings while the left stands: its own phase u + 1/2 in [u_to + 0.08, 0.92]
+    for t in np.linspace((prog.u_to + 0.08 - 0.5) * prog.T, 0.42 * prog.T, 120):
+        c = np.zeros(8)
+        c[:6] = prog.legs_all(t)[0]
+        zd.place(c, None, None, 'l', a0, prog.phase(t))
+        low.append(min(zd.data.site_xpos[s][2] for s in sites) - r)
+    assert min(low) > 0.005, f'a swing pad {1e3 * min(low):.1f} mm above the ground'
+
+
 def test_double_support_closes(bm, prog):
     """In the double support the rear foot stands on its toe pads too (within 0.5 mm)."""
     r = bm.params.transducers.radius
