@@ -237,6 +237,15 @@ class BiometricProgram(LegProgram):
         self.t_ds = self.u_ds * self.T
         self.reference = winter_curves(b.data_harmonics)
         self._cache = {}
+        # eq. 46 scales the data's angles: beyond the joints' ranges no program can follow
+        u = np.arange(200) / 200
+        for name, key in (('knee', 'knee'), ('hip_pitch', 'thigh')):
+            lo, hi = bm.params.joint_ranges[name]
+            x = self.S * self.reference[key](u)
+            if x.min() < lo - 0.2 or x.max() > hi:
+                raise ValueError(f'at S = {self.S:g} the data\'s {key} angle reaches '
+                                 f'{math.degrees(x.max()):.0f} deg, beyond the {name} range '
+                                 f'[{math.degrees(lo):.0f}, {math.degrees(hi):.0f}] deg')
         n = samples + samples % 2
         self._n = n
         self.u = np.arange(n) / n
@@ -428,11 +437,8 @@ class BiometricProgram(LegProgram):
             tot = np.abs(acc + acc_data) / (S * peak)          # the program's accelerations
             r.append(10.0 * np.maximum(0.0, tot - 0.95 * ACC_BOUND).ravel())
             r.append(1e3 * np.maximum(0.0, math.radians(0.5) - (kn_data + c[:, 1])))
-            if clear[0]:
-                r.append(100.0 * np.maximum(0.0, SWING_CLEARANCE
-                                          - self._swing_clearance(params, usw)))
-            else:
-                r.append(np.zeros(len(usw)))
+            short = SWING_CLEARANCE - self._swing_clearance(params, usw)
+            r.append(100.0 * np.maximum(0.0, short))
             P = self._stance_pelvis(params, uh)
             # at the base gait's period: the fit is the same for every T (eq. 46: t / T only)
             Pdd = np.diff(P, 2, axis=0) / (duh * self.spec.period) ** 2
@@ -442,10 +448,7 @@ class BiometricProgram(LegProgram):
         p0 = np.zeros(5 + 2 * K)
         P0 = self._stance_pelvis(p0, np.array([0.0, 0.5]))
         p0[0] = float(P0[1, 0] - P0[0, 0])
-        clear = [False]            # first without the swing clearance, then with it from there
         sol = least_squares(residual, p0, method='lm', xtol=1e-14, ftol=1e-14, max_nfev=20000)
-        clear[0] = True
-        sol = least_squares(residual, sol.x, method='lm', xtol=1e-14, ftol=1e-14, max_nfev=20000)
         self._params = sol.x
         self.step = float(sol.x[0])
         cl = closure(sol.x)

@@ -74,7 +74,7 @@ def synthesize_gait(bm: BipedModel, gait: str = 'level', S: float = 1.0,
     try:
         syn, _ = synthesize(bm, prog, opts, y0=y0, samples_per_half=100 if quick else 500,
                             playback=not quick)
-    except SynthesisError as exc:
+    except (SynthesisError, ValueError) as exc:   # ValueError: e.g. no ZMP (feet would pull)
         raise SynthesisError(f'no plausible periodic solution for {gait} S = {S:g}, '
                              f'T = {prog.T:g} s: {exc}') from None
     if require_plausible and not syn.meta['plausible']:
@@ -111,9 +111,10 @@ def fig7_case(bm: BipedModel, gait: str = 'level', S: float = 1.0, T: float = 2.
     """
     spec = load_gait(gait, gait_file)
     y0 = None
-    for Tk in np.linspace(spec.period, T, steps + 1):
+    Ts = np.linspace(spec.period, T, steps + 1)
+    for k, Tk in enumerate(Ts):
         syn, prog = synthesize_gait(bm, gait, S, float(Tk), gait_file, y0=y0,
-                                    require_plausible=False)
+                                    require_plausible=False, quick=k < len(Ts) - 1)
         y0 = syn.meta['Y0']
         if log:
             log(f'  fig7 continuation: S = {S:g}, T = {Tk:.3f} s, '
