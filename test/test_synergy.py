@@ -43,8 +43,11 @@ def solved(bm, tmp_path_factory):
     """Synthesize every case once; store each synergy to disk and read it back."""
     out = {}
     folder = tmp_path_factory.mktemp('syn')
+    y0 = {}
     for kind, S, T in CASES:
-        syn, prog = synthesize_gait(bm, kind, S, T)
+        # S = 0.8 and 1.2 start from S = 1's solution (continuation, as the (S, T) map does)
+        syn, prog = synthesize_gait(bm, kind, S, T, y0=y0.get(kind))
+        y0.setdefault(kind, syn.meta['Y0'])
         path = folder / f'{kind}_{S}.npz'
         syn.save(path)
         out[(kind, S, T)] = (Synergy.load(path), prog)
