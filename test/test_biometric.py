@@ -109,34 +109,35 @@ def test_the_stance_foot_rolls_heel_flat_toes(bm, prog):
         assert np.allclose(Rp, np.eye(3), atol=1e-12)
 
 
-def test_the_swing_foot_clears_the_ground(bm, prog):
-    """In mid-swing every pad of the swing foot is at least 5 mm above the ground (MuJoCo)."""
+def _right_pad_heights(bm, prog, times, pads):
+    """Return (n, len(pads)) heights above the ground of the right foot's pads (MuJoCo).
+
+    The program is placed at each time with the left foot as the anchor, in its phase.
+    """
     r = bm.params.transducers.radius
     zd = ZmpDynamics(bm)
-    sites = [zd.m.site(f'r_site_{p}').id for p in 'ABC']
+    sites = [zd.m.site(f'r_site_{p}').id for p in pads]
     a0 = prog.anchor_position(0)
-    low = []
-    # the right foot swings while the left stands: its own phase u + 1/2 in [u_to + 0.08, 0.92]
-    for t in np.linspace((prog.u_to + 0.08 - 0.5) * prog.T, 0.42 * prog.T, 120):
+    out = []
+    for t in times:
         c = np.zeros(8)
         c[:6] = prog.legs_all(t)[0]
         zd.place(c, None, None, 'l', a0, prog.phase(t))
-        low.append(min(zd.data.site_xpos[s][2] for s in sites) - r)
-    assert min(low) > 0.005, f'a swing pad {1e3 * min(low):.1f} mm above the ground'
+        out.append([zd.data.site_xpos[s][2] - r for s in sites])
+    return np.array(out)
+
+
+def test_the_swing_foot_clears_the_ground(bm, prog):
+    """In mid-swing every pad of the swing foot is at least 5 mm above the ground (MuJoCo)."""
+    # the right foot swings while the left stands: its own phase u + 1/2 in [u_to + 0.08, 0.92]
+    times = np.linspace((prog.u_to + 0.08 - 0.5) * prog.T, 0.42 * prog.T, 120)
+    low = float(_right_pad_heights(bm, prog, times, 'ABC').min())
+    assert low > 0.005, f'a swing pad {1e3 * low:.1f} mm above the ground'
 
 
 def test_double_support_closes(bm, prog):
     """In the double support the rear foot stands on its toe pads too (within 0.5 mm)."""
-    r = bm.params.transducers.radius
-    zd = ZmpDynamics(bm)
-    sites = [zd.m.site(f'r_site_{p}').id for p in 'BC']
-    a0 = prog.anchor_position(0)
-    gaps = []
-    for t in np.linspace(0.0, prog.t_ds, 12)[1:-1]:
-        c = np.zeros(8)
-        c[:6] = prog.legs_all(t)[0]
-        zd.place(c, None, None, 'l', a0, prog.phase(t))
-        gaps += [zd.data.site_xpos[s][2] - r for s in sites]
+    gaps = _right_pad_heights(bm, prog, np.linspace(0.0, prog.t_ds, 12)[1:-1], 'BC')
     assert np.max(np.abs(gaps)) < 5e-4
     assert prog.closure_error < 5e-4
 
