@@ -386,6 +386,25 @@ class BiometricProgram(LegProgram):
             low = np.minimum(low, ank[:, 1] + (-px * s + pz * c) - self.foot.r)
         return low
 
+    def _exchange_weight(self, u: np.ndarray) -> np.ndarray:
+        """Return sigma of the support exchange (_build_joints) at u in [0.5 - w, 0.5]."""
+        w = CLOSURE_TAPER
+        return smoothstep((np.asarray(u, dtype=float) - (0.5 - w)) / w)
+
+    def _played_pelvis(self, params: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Return the pelvis the program plays at u in [0, 0.5).
+
+        That is the left stance chain's, blended onto the landing right leg's before the
+        exchange as :meth:`_build_joints` does.
+        """
+        u = np.asarray(u, dtype=float)
+        P = self._stance_pelvis(params, u)
+        win = u >= 0.5 - CLOSURE_TAPER
+        if np.any(win):
+            PR = self._stance_pelvis(params, u[win] - 0.5) + np.array([float(params[0]), 0.0])
+            P[win] += self._exchange_weight(u[win])[:, None] * (PR - P[win])
+        return P
+
     def _stance_pelvis(self, params: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return the pelvis given by the left leg standing in its footprint at phase v."""
         th, sh, _, rho = self._angles(params, v)
@@ -415,7 +434,8 @@ class BiometricProgram(LegProgram):
         kn_data = d_uu[2]
         q_data = np.stack([d_uu[0], d_uu[2], d_uu[2] - d_uu[0] - d_uu[3]], axis=1)
         acc_data = (np.roll(q_data, -1, axis=0) - 2 * q_data + np.roll(q_data, 1, axis=0)) * m * m
-        uh = np.linspace(-0.02, 0.52, 270)             # the stance chain's half step, and a bit
+        nh = 270
+        uh = np.arange(nh) * (0.5 / nh)                 # the half step the left chain carries
         usw = np.linspace(self.u_to + 0.08, 0.92, 200)   # the left leg's mid-swing
         duh = uh[1] - uh[0]
 
@@ -439,9 +459,13 @@ class BiometricProgram(LegProgram):
             r.append(1e3 * np.maximum(0.0, math.radians(0.5) - (kn_data + c[:, 1])))
             short = SWING_CLEARANCE - self._swing_clearance(params, usw)
             r.append(100.0 * np.maximum(0.0, short))
-            P = self._stance_pelvis(params, uh)
+            # the pelvis as played: the left chain, blended before the exchange onto the
+            # landing leg's (_build_joints), continued periodically by one step
+            P = self._played_pelvis(params, uh)
+            L = np.array([float(params[0]), 0.0])
+            Pc = np.concatenate([P[-1:] - L, P, P[:1] + L])
             # at the base gait's period: the fit is the same for every T (eq. 46: t / T only)
-            Pdd = np.diff(P, 2, axis=0) / (duh * self.spec.period) ** 2
+            Pdd = np.diff(Pc, 2, axis=0) / (duh * self.spec.period) ** 2
             r.append(b.pelvis_weight * (Pdd / (9.81 * b.pelvis_accel)).ravel())
             return np.concatenate(r)
 
@@ -620,9 +644,8 @@ class RollingZmpLaw:
         self.t_ab = 0.5 * sum(self.sw1)
         self.t_bc = 0.5 * sum(self.sw2)
         self.step, self.width = prog.step, prog.width
-        self.centre = 0.5 * (self.xa + self.xc) if b.centre is None else b.centre
-        if b.centre is None:
-            self.centre = self._choose_centre()
+        auto = self._choose_centre()        # also sets natural_mean
+        self.centre = auto if b.centre is None else b.centre
 
     def switch_edges(self) -> list:
         """Return the start and end times of the two phase-b switches."""

@@ -50,11 +50,17 @@ gaits:
     biometric:
       hip_weight: 0.2          # thigh = thigh_W - w (thigh_W - hip_W): the level pelvis cannot
                                # follow both Winter's hip and thigh angles (docs/gait.md)
-      foot_flat: 0.14          # cycle fraction: foot flat (the data's foot angle within 1 deg)
-      heel_off: 0.28           # cycle fraction: heel off (the data's foot angle leaves flat)
+      foot_flat: 0.10          # cycle fraction: foot flat (the data: 0.14, where its foot angle
+                               # comes within 1 deg; earlier here, so that the single support,
+                               # which begins at 0.094, never stands on the heel pad alone)
+      heel_off: 0.42           # cycle fraction: heel off (the data: 0.28; later here, so that the
+                               # foot stays flat, on its three transducers, through 79 % of the
+                               # single support: docs/gait.md, "Flat single support")
       flat_blend: 0.06         # cycle fraction: the foot pitch blends to flat over this width
       centre_hold: 0.2         # share of the flat phase in which the ZMP rests at the centre
-      centre: auto             # m ahead of N, or auto: the law's mean = the legs' own ZMP mean
+      centre: 0.0              # m ahead of N (the point N itself: 9.5 cm from the heel pad, 12 cm
+                               # from the toe pads), or auto: the law's mean = the legs' own ZMP
+                               # mean (here 1 cm inside the heel: no margin, docs/gait.md)
       correction_harmonics: 24 # periodic B-splines of the thigh and knee corrections that close the
       closure_weight: 10000.0  # double support (weight per metre of closure error)
       acc_weight: 0.6          # weight of their accelerations, per Winter's peak

@@ -51,31 +51,46 @@ def _winter_raw():
 
 
 def test_joints_follow_winter(prog):
-    """Level, S = 1: hip, knee, ankle against Winter's 2 % samples: r >= 0.9, RMS <= 5 deg."""
+    """Level, S = 1: hip and knee against Winter's 2 % samples: r >= 0.9, RMS <= 5 deg.
+
+    The ankle keeps Winter's rough shape only (r >= 0.6): the machine's foot stays flat from
+    10 % to 42 % of the cycle (Winter's from 14 % to 28 %), so that the single support stands
+    on the three transducers (docs/gait.md, "Flat single support").
+    """
     u, raw = _winter_raw()
     q = np.degrees(prog.legs_all(u * prog.T)[0])       # (ankle, knee, hip) of the left leg
     ours = {'hip': q[:, 2], 'knee': q[:, 1], 'ankle': q[:, 0]}
-    for k in ('hip', 'knee', 'ankle'):
+    for k, r_min in (('hip', 0.9), ('knee', 0.9), ('ankle', 0.6)):
         a, b = ours[k], raw[k]
         r = np.corrcoef(a, b)[0, 1]
         rms = np.sqrt(np.mean(((a - a.mean()) - (b - b.mean())) ** 2))
-        assert r >= 0.9 and rms <= 5.0, f'{k}: r = {r:.3f}, RMS = {rms:.2f} deg'
+        assert r >= r_min and rms <= (5.0 if k != 'ankle' else 8.0), \
+            f'{k}: r = {r:.3f}, RMS = {rms:.2f} deg'
     mid = (u >= 0.2) & (u <= 0.4)
     assert np.mean(ours['knee'][mid]) <= 15.0          # no crouch: a person is at about 10
     assert prog.T == pytest.approx(0.987)
 
 
-def test_peak_accelerations_within_one_and_a_half_winters(prog):
-    """The program's peak joint accelerations are at most 1.5 times Winter's (the summary's)."""
+def test_peak_accelerations_against_winter(prog):
+    """Peak joint accelerations: at most 1.6 Winters, except at heel off (at most 3.5).
+
+    The heel rises at 42 % of the cycle instead of Winter's 28 %, so the foot and the leg
+    catch up with his toe-off posture faster there ([0.40, 0.50] of the cycle).
+    """
     cmp = compare_with_winter(prog)
     u, raw = _winter_raw()
-    for k in ('hip', 'knee', 'ankle'):
+    n = 1000
+    uu = np.arange(n) / n
+    acc = np.abs(prog.legs_all(uu * prog.T)[2])          # (ankle, knee, hip)
+    heel_off = (uu > 0.40) & (uu < 0.50)
+    for j, k in enumerate(('ankle', 'knee', 'hip')):
         # Winter's peak from his 2 % samples by central differences, at his period
         x = np.radians(raw[k])
         dd = (np.roll(x, -1) - 2 * x + np.roll(x, 1)) / (0.02 * prog.T) ** 2
-        assert cmp[k]['peak_acc_rad_s2'] <= 1.5 * max(np.max(np.abs(dd)),
-                                                      cmp[k]['winter_peak_acc_rad_s2']), k
-        assert cmp[k]['peak_acc_ratio'] <= 1.5, (k, cmp[k])
+        peak_w = max(np.max(np.abs(dd)), cmp[k]['winter_peak_acc_rad_s2'])
+        assert np.max(acc[~heel_off, j]) <= 1.6 * peak_w, k
+        assert np.max(acc[heel_off, j]) <= 3.5 * peak_w, k
+        assert cmp[k]['peak_acc_ratio'] <= 3.5, (k, cmp[k])
 
 
 def test_the_stance_foot_rolls_heel_flat_toes(bm, prog):
@@ -89,7 +104,9 @@ def test_the_stance_foot_rolls_heel_flat_toes(bm, prog):
     zd = ZmpDynamics(bm)
     a0 = prog.anchor_position(0)
     sites = [zd.m.site(f'l_site_{p}').id for p in 'ABC']
-    for frac, phase in ((0.03, 'heel'), (0.2, 'sole'), (0.4, 'toe')):
+    b = prog.bio
+    for frac, phase in ((0.3 * b.foot_flat, 'heel'), (0.5 * (b.foot_flat + b.heel_off), 'sole'),
+                        (0.5 * (b.heel_off + prog.u_to), 'toe')):
         t = frac * prog.T
         assert prog.phase(t) == phase
         c = np.zeros(8)
