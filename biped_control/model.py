@@ -183,13 +183,14 @@ def build_mjcf(p: BipedParams) -> str:
     <default class="roll"><joint range="{fr}"/></default>
     <default class="visual"><geom contype="0" conaffinity="0" rgba="0.7 0.7 0.8 1"/></default>
     <default class="pad">
-      <geom contype="1" conaffinity="0" condim="3" friction="{p.friction:.9g} 0.005 0.0001"
+      <geom contype="1" conaffinity="0" condim="{4 if p.torsional_friction > 0 else 3}"
+            friction="{p.friction:.9g} {p.torsional_friction:.9g} 0.0001"
             solref="{_f(*p.solref)}" solimp="{_f(*p.solimp)}" rgba="0.9 0.3 0.2 1"/>
     </default>
   </default>
   <worldbody>
     <geom name="ground" type="plane" size="0 0 1" contype="0" conaffinity="1"
-          friction="{p.friction:.9g} 0.005 0.0001" solref="{_f(*p.solref)}"
+          friction="{p.friction:.9g} {p.torsional_friction:.9g} 0.0001" solref="{_f(*p.solref)}"
           solimp="{_f(*p.solimp)}"/>
     <body name="pelvis" pos="0 0 {p.leg_length + p.ankle_height:.9g}">
       <freejoint name="root"/>

@@ -177,6 +177,7 @@ class BipedParams:
     transducers: Transducers
     joint_ranges: dict     #: name -> (lo, hi) radians
     friction: float
+    torsional_friction: float
     solref: tuple
     solimp: tuple
     timestep: float
@@ -268,6 +269,7 @@ def parse_params(data: Mapping, source: str = '<dict>') -> BipedParams:
         hip_width=hip_w, neck_length=neck, shoulder_width=sh_w, shoulder_below_supr=sh_b,
         elbow_flexion=elbow, transducers=td, joint_ranges=ranges,
         friction=get(con, 'friction', 'contact', lo=0.0, lo_open=True),
+        torsional_friction=get(con, 'torsional_friction', 'contact', lo=0.0, hi=0.05),
         solref=tuple(get_vec(con, 'solref', 'contact', 2)),
         solimp=tuple(get_vec(con, 'solimp', 'contact', 3)),
         timestep=get(sim, 'timestep', 'simulation', lo=1e-5, hi=0.02),

@@ -83,15 +83,25 @@ class Plant:
     """
 
     def __init__(self, bm: BipedModel, fall_height: float | None = None,
-                 rigid_parallelogram: bool = True):
-        """Create the simulation data (on a stiffened copy of ``bm.model`` by default)."""
+                 rigid_parallelogram: bool = True, mass_scale: float = 1.0):
+        """Create the simulation data (on a stiffened copy of ``bm.model`` by default).
+
+        ``mass_scale`` multiplies every body's mass and inertia of the simulated biped (not of
+        ``bm``, from which the synergy and the feedforward were computed): a model error.
+        """
         self.bm = bm
-        if rigid_parallelogram:
+        if not mass_scale > 0:
+            raise ValueError(f'mass_scale must be positive, got {mass_scale}')
+        if rigid_parallelogram or mass_scale != 1.0:
             self.model = copy.deepcopy(bm.model)
-            self.model.eq_solref[:] = (2.0 * float(bm.model.opt.timestep), 1.0)
-            self.model.eq_solimp[:, :3] = (0.99, 0.999, 0.001)
         else:
             self.model = bm.model
+        if rigid_parallelogram:
+            self.model.eq_solref[:] = (2.0 * float(bm.model.opt.timestep), 1.0)
+            self.model.eq_solimp[:, :3] = (0.99, 0.999, 0.001)
+        if mass_scale != 1.0:
+            self.model.body_mass[1:] *= mass_scale
+            self.model.body_inertia[1:] *= mass_scale
         self.data = mujoco.MjData(self.model)
         m = self.model
         p = bm.params

@@ -68,6 +68,9 @@ joints:       # ranges used for plausibility checks and the MuJoCo joint limits 
 
 contact:
   friction: 1.0
+  torsional_friction: 0.005 # m: the largest moment about the normal is this times the normal
+                            # force (a pad's contact patch of about 8 mm radius, 2/3 r mu); it
+                            # keeps a foot standing on one pad from spinning (docs/architecture.md)
   solref: [0.005, 1.0]
   solimp: [0.95, 0.99, 0.001]
 
