@@ -41,40 +41,37 @@ Timing
 :func:`run` returns the recorded arrays; :func:`summarize` the figures the experiment reports
 (how long the biped walks, RMS tracking error, ZMP against the law, foot tipping).
 
-Servo gains (found with this loop on the level gait, S = 1, T = 1 s; see the defaults)
-    * The reflected inertia of a leg drive alternates between stance and swing (ankle 65 vs
-      0.008 kg m^2, knee 27 vs 0.36, hip 8.6 vs 2.2).  With ``kp = J w^2``, ``kd = 2 zeta J w``
-      for the *mean* J, the swing-foot loop has ``kd / J_swing = 2 10^5 /s``; sampled every
-      2 ms (zero-order hold, 30 ms lag) its spectral radius per tick is 11 at 2.5 Hz and 25 at
-      5 Hz: the swing ankle oscillates and the biped falls within 1-1.5 s whatever else is
-      done.  The *geometric* mean of A[j, j] over the period (ankle 0.71, knee 3.1, hip
-      4.4 kg m^2) keeps every loop stable at 2 ms (:func:`reflected_inertia`).
-    * The stance ankle and the frontal drive set the centre of pressure: its offset from the
-      ankle is their torque over the vertical force.  The support triangle of the three pads
-      is only +-6.5 mm wide at the ZMP law's heel-strike point (x = -0.06 m from N) and
-      +-18 mm at N, so a torque error of 4-10 N m rolls the foot onto an edge.  At 5 Hz the
-      frontal drive (J = 36 kg m^2) has ``kp = 3.5 10^4 N m/rad``: 0.02 deg of theta error is
-      12 N m.  A soft frontal servo (1 Hz, ``kp = 1.4 10^3``) relying on K_j for the nominal
-      frontal load is what lets the gait last: the "reasonable gain servo" of Fig. 18.
-    * The whole loop has no delay margin: one tick (2 ms, or 1 ms at ``control_dt = 1 ms``)
-      between the sensor reading and the torque destabilizes the swing ankle (spectral radius
-      1.25 per tick) and the biped falls within a second (``sensor_delay``).  A node graph
-      must therefore step the plant only after the torques computed from its latest state
-      have arrived (lockstep), which is what :func:`run` does.
+Servo gains (found with this loop on the level gait, S = 1, T0 = 0.987 s; see the defaults)
+    * The reflected inertia of a leg drive alternates between stance and swing (ankle 70 vs
+      0.008 kg m^2, knee 27 vs 0.36, hip 8.6 vs 2.1).  With ``kp = J w^2``, ``kd = 2 zeta J w``
+      for the *mean* J the swing-foot loop rings and the biped falls within 1-1.5 s; the
+      *geometric* mean of A[j, j] over the period (:func:`reflected_inertia`) keeps every loop
+      stable at 2 ms.  The default bandwidth is 6 Hz: at 5 Hz the stance ankle's stiffness
+      (0.71 kg m^2 x (2 pi 5)^2 = 700 N m/rad) barely exceeds the body's toppling stiffness
+      m g h (about 620 N m/rad) and the level gait falls within 8 s; at 6 Hz it walks 10
+      minutes (docs/bench/closed_loop.md).  The frontal drive (J = 41 kg m^2) stays soft at
+      1 Hz: the support triangle of the three pads is only about +-2 cm wide at N, so a few
+      N m of frontal torque error rolls the foot onto an edge.
+    * The loop has no delay margin: a sensor delay of 2 ms, or control at 200 Hz, makes the
+      swing ankle (the geometric-mean gain on a 0.008 kg m^2 foot, a lightly damped mode at
+      about 60 Hz behind the 30 ms pressure lag) oscillate and the biped falls within a second
+      (``sensor_delay``; docs/bench/closed_loop.md).  A node graph must therefore step the
+      plant only after the torques computed from its latest state have arrived (lock-step),
+      which is what :func:`run` does.
 
-The compensating block (same experiment, 5 start phases, 10 s each)
-    Eqs. 19-30 with the measured beta (mode 'gyro', ``deviations='both'``) and weak weights
-    (the defaults, ``w = 0.5 Hz``: ``B^-1 d(beta'') = -(9.0 e + 4.8 e')``, so that
-    ``dM = -A(t) (9.0 e + 4.8 e')``, an inertia-weighted PD with the support-phase inertia)
-    lower the RMS joint error (0.42 vs 0.59 deg) and the ZMP error (5.4 vs 7.4 cm) and remove
-    the short flight phases.  Stronger weights shorten the walk (``c0 = 25 s^-2``: 8.8 s on
-    average; ``w = 2 Hz``: about 1 s).  Fed with the foot tipping alone
-    (``deviations='tipping'``) eq. 30 turns xi into ankle torques ``A[:, 8:] xi''`` (the
-    ankle entry of ``A[:, 8]`` is 71 kg m^2) of up to hundreds of N m, far beyond the few N m
-    the support triangle can take; with either sign the biped falls within 0.3-2.5 s: xi has
-    no drive (eq. 27) and the moments of eq. 30 do not produce the demanded xi''.  The
-    transducer method (eqs. 35-39) is valid only while the three pads of the anchor are
-    loaded, about a third of single support here, and shortens the walk (3.5 s on average).
+The compensating block (docs/bench/closed_loop.md for the figures)
+    * Eqs. 19-30 as printed, with the measured foot tipping in beta (``deviations='both'``),
+      turn xi into ankle torques ``A[:, 8:] xi''`` (the ankle entry of ``A[:, 8]`` is
+      71 kg m^2) of hundreds of N m, far beyond the few N m the support triangle takes; xi has
+      no drive (eq. 27) and the moments of eq. 30 do not produce the demanded xi'': the level
+      gait falls within about a second.  The default is what the drives can realize: the
+      measured joint angles with xi = 0 (``'internal'``: an inertia-weighted PD with the
+      support-phase inertia A(t)) at 0.3 of eq. 30's moments; it walks 10 minutes and lowers
+      the RMS joint error from 0.15 to 0.10 deg.
+    * The transducer method (eqs. 35-39) is valid only while the three pads of the anchor are
+      loaded; on the level gait that is about 30 % of the measured single support (the lateral
+      margin of the pad triangle is small); ``'auto'`` takes it then and the gyro path
+      otherwise, as the compensator node does.
 """
 
 from __future__ import annotations
@@ -95,8 +92,11 @@ from .servo import equivalent_input, PneumaticServo, ServoParams
 from .synergy import Synergy
 from .transducer import acceleration_sensitivities, all_loaded, solve_increments
 
-#: Compensation modes of :func:`run`.
-COMPENSATION_MODES = ('none', 'gyro', 'transducer')
+#: Compensation modes of :func:`run` ('auto': the transducer path while the anchor foot's three
+#: pads are loaded, the gyro path otherwise, as the compensator node does).
+COMPENSATION_MODES = ('none', 'gyro', 'transducer', 'auto')
+#: Codes of the compensation path that acted at a tick (``run(...)['path']``).
+PATHS = ('none', 'gyro', 'transducer')
 _N8 = len(COORDS)
 #: Row of EXTERNAL_ANGLES with the trunk's absolute pitch (eq. 25: B[4] phi* = psi_abs).
 _TRUNK_ROW = 4
@@ -169,13 +169,16 @@ class CompensationParams:
     in biped_control.compensation).
     ``deviations`` selects what enters the measured beta of eq. 25: ``'both'`` (eq. 25 as
     written: the measured joint angles and the anchor foot's tipping xi_s, xi_f from the
-    gyroscope), ``'tipping'`` (the programmed joint angles and the measured xi: only the part
-    of the external deviation the internal coordinates do not explain) or ``'internal'`` (the
+    gyroscope; eq. 30 then asks the drives for a tipping acceleration no drive has, and the
+    level gait falls within about a second, docs/equations.md), ``'tipping'`` (the programmed
+    joint angles and the measured xi: only the part of the external deviation the internal
+    coordinates do not explain) or ``'internal'`` (the
     measured joint angles with xi = 0: then ``B^-1 d(beta'')`` is eq. 24 applied to the
     internal errors and ``dM = A d(phi'')`` is an inertia-weighted correction of the internal
     synergy with the support-phase inertia matrix A(t), the paper's "correction of the
     locomotion system inertiality").
-    ``gain`` scales dM (1 = eq. 30 as derived; 0 switches the block off).
+    ``gain`` scales dM (1 = eq. 30 as derived; 0 switches the block off).  The defaults,
+    ``'internal'`` at 0.3 of eq. 30, are what the level gait walks with (docs/benchmarks.md).
     ``taylor_nominal`` takes the ideal synergy at t2 from eqs. 21-22 too
     (``beta°(t2) = beta°(t1) + beta°'(t1) tau``, ``beta°'(t2) = beta°'(t1) + beta°''(t1) tau``,
     ``beta°''(t2) = beta°''(t1)``), so that dM vanishes exactly on the ideal synergy; with the
@@ -187,8 +190,8 @@ class CompensationParams:
     c1: float = 2 * 0.8 * (2 * math.pi * 0.5)
     c2: float = 1.0
     tau: float = 0.02
-    deviations: str = 'both'
-    gain: float = 1.0
+    deviations: str = 'internal'
+    gain: float = 0.3
     taylor_nominal: bool = True
     threshold: float = 10.0     #: N, pad load below which the transducer method is off
 
@@ -323,6 +326,29 @@ def _read_sensors(plant: Plant) -> tuple:
             {sd: plant.sole_pose(sd) for sd in SIDES})
 
 
+def _footprint_law(law_rel: np.ndarray, code: int, pads: np.ndarray, sole: np.ndarray,
+                   R: np.ndarray, d1: float, d2: float) -> np.ndarray:
+    """Return the world point of the ZMP law ``law_rel`` (relative to the anchor's footprint N).
+
+    The footprint is the anchor foot's flat pose on the ground: its heading is the foot's yaw,
+    its point N is placed from the contact the program prescribes (contact ``code``,
+    :data:`biped_control.synergy.CONTACT_CODES`): the heel pad A (d1 behind N) while the foot
+    rolls on its heel, the middle of the toe pads B, C (d2 ahead of N) while it rolls on its
+    toes, the sole point itself otherwise.  (The pad's rolling, r times the foot pitch, is
+    neglected: under 4 mm.)
+    """
+    yaw = math.atan2(R[1, 0], R[0, 0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    ex, ey = np.array([c, s, 0.0]), np.array([-s, c, 0.0])
+    if code == -1:
+        base = pads[0] + d1 * ex
+    elif code == 1:
+        base = 0.5 * (pads[1] + pads[2]) - d2 * ex
+    else:
+        base = np.array([sole[0], sole[1], 0.5 * (pads[1, 2] + pads[2, 2])])
+    return base + law_rel[0] * ex + law_rel[1] * ey + np.array([0.0, 0.0, law_rel[2]])
+
+
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
     """Return the rotation matrix of a unit quaternion (w, x, y, z)."""
     w, x, y, z = (float(v) for v in q)
@@ -344,11 +370,12 @@ class Push:
 def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: bool = True,
         compensation: str = 'none', servo_params: Sequence[ServoParams] | None = None,
         push: Push | Sequence[Push] | None = None, bm: BipedModel | None = None,
-        bandwidth_hz: float = 5.0, frontal_bandwidth_hz: float | None = 1.0,
+        bandwidth_hz: float = 6.0, frontal_bandwidth_hz: float | None = 1.0,
         inertia: str | Sequence[float] = 'geometric',
         comp_params: CompensationParams | None = None, t0: float = 0.0,
         stop_on_fall: bool = True, rigid_parallelogram: bool = True,
-        torque0: str = 'loads', sensor_delay: int = 0) -> dict:
+        torque0: str = 'loads', sensor_delay: float = 0.0,
+        plant_mass_scale: float = 1.0) -> dict:
     """Run the loop of Fig. 18 for ``duration`` seconds of simulated time; return the record.
 
     ``feedforward`` switches the signal generator (``K_j = 0`` when off, at the same gains).
@@ -359,9 +386,11 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     (``torque0='loads'``, the state they would be in on the program) or at zero (``'zero'``).
     ``rigid_parallelogram`` is passed to :class:`Plant`; ``push`` (one or several
     :class:`Push`) perturbs the plant.  With ``stop_on_fall`` the run ends at the first tick
-    where :meth:`Plant.fallen` holds.  ``sensor_delay`` (ticks) feeds the servos and the
-    compensator with sensor readings that old (a transport delay such as a message hop of the
-    node graph; 0: the reading of the same tick, i.e. lockstep).
+    where :meth:`Plant.fallen` holds.  ``sensor_delay`` (seconds, a multiple of the plant's
+    timestep) feeds the servos and the compensating block with the sensor reading of that much
+    earlier (a transport delay such as a message hop of the node graph; 0: the reading of the
+    same tick, i.e. lock-step); deterministic.  ``plant_mass_scale`` scales every mass and
+    inertia of the simulated biped, not of the model the synergy and K_j come from.
 
     Returns a dict of arrays over the ticks: ``t`` (N,), ``q``, ``dq``, ``q_ref``, ``torques``,
     ``dM`` (N, 8), ``zmp`` (measured CoP, N x 3, NaN without support), ``zmp_ref`` (the law
@@ -372,16 +401,21 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     if compensation not in COMPENSATION_MODES:
         raise ValueError(f'compensation must be one of {COMPENSATION_MODES}, got '
                          f'{compensation!r}')
-    if sensor_delay < 0:
-        raise ValueError(f'sensor_delay must be >= 0 ticks, got {sensor_delay}')
+    if not sensor_delay >= 0:
+        raise ValueError(f'sensor_delay must be >= 0 s, got {sensor_delay}')
     if torque0 not in ('loads', 'zero'):
         raise ValueError(f"torque0 must be 'loads' or 'zero', got {torque0!r}")
     bm = bm if bm is not None else BipedModel()
-    plant = Plant(bm, rigid_parallelogram=rigid_parallelogram)
+    plant = Plant(bm, rigid_parallelogram=rigid_parallelogram, mass_scale=plant_mass_scale)
     ratio = control_dt / plant.timestep
     n_sub = int(round(ratio))
     if n_sub < 1 or abs(ratio - n_sub) > 1e-9:
         raise ValueError(f'control_dt {control_dt} must be a multiple of the plant timestep '
+                         f'{plant.timestep}')
+    d_ratio = sensor_delay / plant.timestep
+    n_delay = int(round(d_ratio))
+    if abs(d_ratio - n_delay) > 1e-6:
+        raise ValueError(f'sensor_delay {sensor_delay} must be a multiple of the plant timestep '
                          f'{plant.timestep}')
     sp = list(servo_params) if servo_params is not None else \
         make_servo_params(syn, bandwidth_hz, frontal_bandwidth_hz, inertia=inertia)
@@ -394,8 +428,10 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
               for j in range(_N8)]
     plant.reset_from_synergy(syn, t0)
     gyro_c = GyroCompensation(syn, comp_params)
-    trans_c = TransducerCompensation(syn, bm, comp_params) if compensation == 'transducer' \
-        else None
+    trans_c = TransducerCompensation(syn, bm, comp_params) \
+        if compensation in ('transducer', 'auto') else None
+    threshold = gyro_c.p.threshold
+    td = bm.params.transducers
     pushes = sorted([push] if isinstance(push, Push) else list(push or ()), key=lambda p: p.t)
     N = int(round(duration / control_dt))
     rec = {k: np.full((N, w), np.nan) for k, w in
@@ -403,83 +439,136 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
             ('zmp_ref', 3), ('forces', 6), ('base_pos', 3), ('base_quat', 4), ('tipping', 2))}
     rec['t'] = np.arange(N) * control_dt
     rec['anchor'] = np.zeros(N, dtype=int)
+    rec['path'] = np.zeros(N, dtype=int)
     t_fall = math.nan
     n_done = N
-    past: deque = deque(maxlen=sensor_delay + 1)
+    # sensor readings at every physics step of the last n_delay steps (oldest first)
+    past: deque = deque(maxlen=n_delay + 1)
+    if n_delay:
+        past.append(_read_sensors(plant))           # the state before t = 0: the initial one
     for k in range(N):
         t = k * control_dt
         while pushes and pushes[0].t <= t + 1e-12:
             p = pushes.pop(0)
             plant.push(p.body, p.force, p.duration)
         now = _read_sensors(plant)
-        past.append(now)
-        q, dq, forces, gyro, quat, pads, soles = past[0]    # sensor_delay ticks old
+        if n_delay == 0:
+            past.append(now)
+        q, dq, forces, gyro, quat, pads, soles = past[0]    # sensor_delay old
         ref, dref = fg(t), fg(t, 1)
         anchor = fg.anchor(t)
         t_abs = t0 + t
         i = fg.sample(t)
         sole, R = soles[anchor]
         xi, _ = gyro_c.tipping(anchor, q, dq, gyro, quat)
-        if compensation == 'gyro':
+        path = compensation
+        if compensation == 'auto':
+            ka = SIDES.index(anchor)
+            path = 'transducer' if all_loaded(forces[3 * ka:3 * ka + 3], threshold) else 'gyro'
+        if path == 'gyro':
             dM = gyro_c.moments(t_abs, anchor, q, dq, gyro, quat, fg, t)
-        elif compensation == 'transducer':
+        elif path == 'transducer':
             dM = trans_c.moments(t_abs, i, anchor, forces, pads, sole, R)
+            if not np.any(dM):
+                path = 'none'
         else:
             dM = np.zeros(_N8)
+            path = 'none'
         K = ff.equivalent_input(t, dref, sp) if feedforward else np.zeros(_N8)
         tq = np.array([servos[j].step(control_dt, ref[j] + K[j], q[j], dq[j], dM[j])
                        for j in range(_N8)])
-        q, dq, forces, _, _, _, soles = now
+        q, dq, forces, _, _, pads, soles = now
         sole, R = soles[anchor]
+        ka = SIDES.index(anchor)
         pos, bq = plant.base_pose()
         rec['q'][k], rec['dq'][k], rec['q_ref'][k] = q, dq, ref
         rec['torques'][k], rec['dM'][k], rec['forces'][k] = tq, dM, forces
         rec['zmp'][k] = plant.zmp(forces)
-        rec['zmp_ref'][k] = sole + R @ (syn.zmp[i] - syn.anchor_pos[i])
+        rec['zmp_ref'][k] = _footprint_law(syn.zmp[i] - syn.anchor_pos[i],
+                                           int(syn.contact[i, 0]), pads[3 * ka:3 * ka + 3],
+                                           sole, R, td.d1, td.d2)
         rec['base_pos'][k], rec['base_quat'][k] = pos, bq
         rec['anchor'][k] = SIDES.index(anchor)
+        rec['path'][k] = PATHS.index(path)
         rec['tipping'][k] = xi
         if plant.fallen():
             t_fall = t
             if stop_on_fall:
                 n_done = k + 1
                 break
-        plant.step(tq, n_sub)
+        if n_delay == 0:
+            plant.step(tq, n_sub)
+        else:
+            for _ in range(n_sub):
+                plant.step(tq, 1)
+                past.append(_read_sensors(plant))
     out = {k: (v[:n_done] if isinstance(v, np.ndarray) else v) for k, v in rec.items()}
     out.update(fallen=not math.isnan(t_fall), t_fall=t_fall, control_dt=control_dt,
                servo_params=sp, duration=duration)
     return out
 
 
-def summarize(res: dict, settle: float = 0.0) -> dict:
-    """Return the figures of one run: walking time, RMS tracking error, ZMP, tipping.
+def summarize(res: dict, settle: float = 0.0, threshold: float = 10.0) -> dict:
+    """Return the figures of one run: walking time, tracking, CoP by measured contact, heading.
+
+    Ticks are classified by MEASURED contact (the transducer forces, not the program's phase):
+    a foot is in contact when its three pads carry at least 1 N together; single support when
+    exactly one foot is, double support when both are, no support when neither is.
 
     * ``walked_s``: time upright (the fall time, or the run's duration);
     * ``rms_deg`` (8,) and ``rms_all_deg``: RMS of ``q - q_ref`` over the run after ``settle``;
-    * ``zmp_err_rms_m``: RMS horizontal distance of the measured CoP from the law (ticks with
-      support); ``flight_frac``: share of ticks with no loaded pad;
-    * ``tipping_frac``: share of single-support ticks in which a pad of the anchor foot is
-      unloaded, i.e. the CoP (always inside the polygon of the loaded pads) has reached the
-      edge of the foot's support triangle and the foot rolls on it;
-    * ``distance_m``: pelvis travel along x.
+    * ``cop_err_median_m``, ``cop_err_p95_m``: horizontal distance of the measured centre of
+      pressure from the ZMP law (placed at the programmed anchor's footprint) over the ticks of
+      measured single support; ``cop_err_rms_m`` over every supported tick (``zmp_err_rms_m``
+      is the same figure, kept for older callers);
+    * ``no_force_ticks`` and ``flight_frac``: ticks (and their share) without ground force;
+    * ``support_share``: shares of single, double and no support;
+    * ``stance_mismatch_frac``: share of measured single support standing on the foot the
+      program does not have as anchor (early or late contact);
+    * ``transducer_valid_frac``: share of measured single support in which all three pads of
+      the stance foot carry at least ``threshold`` N (the transducer method's condition);
+      ``tipping_frac``: share of measured single support in which some pad of it is unloaded;
+    * ``path_share``: shares of the ticks on which each compensation path acted (PATHS);
+    * ``heading_deg``: the pelvis yaw at the end; ``distance_m``: pelvis travel along x.
     """
     t = res['t']
     sel = t >= settle
     e = (res['q'] - res['q_ref'])[sel]
     rms = np.degrees(np.sqrt(np.mean(e ** 2, axis=0))) if len(e) else np.full(8, np.nan)
     z, zr = res['zmp'][sel], res['zmp_ref'][sel]
-    ok = np.isfinite(z[:, 0])
-    zerr = float(np.sqrt(np.mean(np.sum((z[ok, :2] - zr[ok, :2]) ** 2, axis=1)))) \
-        if ok.any() else math.nan
-    f = res['forces'][sel]
+    f = res['forces'][sel].reshape(-1, 2, 3)
     a = res['anchor'][sel]
-    own = f.reshape(-1, 2, 3)[np.arange(len(a)), a]
-    other = f.reshape(-1, 2, 3)[np.arange(len(a)), 1 - a]
-    single = other.sum(axis=1) < 1.0
-    tip = np.any(own < 1.0, axis=1) & single & (own.sum(axis=1) > 1.0)
+    foot = f.sum(axis=2)                                  # (n, 2) load per foot
+    on = foot >= 1.0
+    single = on.sum(axis=1) == 1
+    double = on.sum(axis=1) == 2
+    none = ~on.any(axis=1)
+    stance = np.argmax(foot, axis=1)
+    err = np.hypot(*(z[:, :2] - zr[:, :2]).T)
+    ok = np.isfinite(err)
+    ss = single & ok
+    pads = f[np.arange(len(stance)), stance]             # (n, 3) of the loaded foot
+    n_ss = max(1, int(np.sum(single)))
     walked = res['t_fall'] if res['fallen'] else res['duration']
+    path = res.get('path', np.zeros(len(t), dtype=int))[sel]
+    q = res['base_quat'][-1]
+    heading = math.degrees(2.0 * math.atan2(q[3], q[0])) if len(t) else math.nan
+
+    def pct(x, p):
+        return float(np.percentile(x, p)) if len(x) else math.nan
+
+    rms_cop = float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else math.nan
     return {'walked_s': float(walked), 'fallen': bool(res['fallen']),
             'rms_deg': rms, 'rms_all_deg': float(np.sqrt(np.mean(rms ** 2))),
-            'zmp_err_rms_m': zerr, 'flight_frac': float(np.mean(f.sum(axis=1) < 1.0)),
-            'tipping_frac': float(np.sum(tip) / max(1, np.sum(single))),
+            'cop_err_median_m': pct(err[ss], 50), 'cop_err_p95_m': pct(err[ss], 95),
+            'cop_err_rms_m': rms_cop, 'zmp_err_rms_m': rms_cop,
+            'no_force_ticks': int(np.sum(none)), 'flight_frac': float(np.mean(none)),
+            'support_share': {'single': float(np.mean(single)), 'double': float(np.mean(double)),
+                              'none': float(np.mean(none))},
+            'stance_mismatch_frac': float(np.sum(single & (stance != a)) / n_ss),
+            'transducer_valid_frac': float(np.sum(single & np.all(pads >= threshold, axis=1))
+                                           / n_ss),
+            'tipping_frac': float(np.sum(single & np.any(pads < 1.0, axis=1)) / n_ss),
+            'path_share': {nm: float(np.mean(path == k)) for k, nm in enumerate(PATHS)},
+            'heading_deg': heading,
             'distance_m': float(res['base_pos'][-1, 0] - res['base_pos'][0, 0])}

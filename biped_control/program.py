@@ -155,7 +155,7 @@ def default_tau_max(syn: Synergy, factor: float = 1.25, floor: float = 150.0) ->
     return np.maximum(floor, factor * peak)
 
 
-def make_servo_params(syn: Synergy, bandwidth_hz: float | Sequence[float] = 5.0,
+def make_servo_params(syn: Synergy, bandwidth_hz: float | Sequence[float] = 6.0,
                       frontal_bandwidth_hz: float | None = 1.0, zeta: float = 0.8,
                       tau_a: float = 0.03, tau_max: float | Sequence[float] | None = None,
                       inertia: str | Sequence[float] = 'geometric') -> list[ServoParams]:
@@ -178,7 +178,7 @@ def make_servo_params(syn: Synergy, bandwidth_hz: float | Sequence[float] = 5.0,
             for j in range(_N8)]
 
 
-def drive_servo_params(syn: Synergy, bandwidth_hz: float = 5.0,
+def drive_servo_params(syn: Synergy, bandwidth_hz: float = 6.0,
                        frontal_bandwidth_hz: float | None = 1.0, zeta: float = 0.8,
                        tau_a: float = 0.03, tau_max=None,
                        inertia: str = 'geometric') -> ServoParams:

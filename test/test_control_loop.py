@@ -21,7 +21,7 @@ from biped_control import control_loop as cl
 from biped_control.model import BipedModel, COORDS
 from biped_control.plant import Plant
 from biped_control.servo import equivalent_input
-from biped_control.synthesize import synthesize_gait
+from biped_control.synergy import Synergy
 
 
 @pytest.fixture(scope='module')
@@ -31,10 +31,9 @@ def bm():
 
 
 @pytest.fixture(scope='module')
-def syn(bm):
-    """Synthesize the default level gait once (about 10 s)."""
-    s, _ = synthesize_gait(bm, 'level_flat')
-    return s
+def syn(level_synergies):
+    """Return the shipped level gait (conftest: synthesized once per session)."""
+    return Synergy.load(level_synergies[1.0])
 
 
 def test_reset_matches_the_synergy_in_single_support(bm, syn):
@@ -159,3 +158,34 @@ def test_run_rejects_bad_arguments(bm, syn):
         cl.run(syn, 0.01, control_dt=0.0015, bm=bm)
     with pytest.raises(ValueError):
         cl.run(syn, 0.01, sensor_delay=-1, bm=bm)
+    with pytest.raises(ValueError):
+        cl.run(syn, 0.01, sensor_delay=0.0015, bm=bm)     # not whole plant steps
+
+
+def test_sensor_delay_feeds_older_readings(bm, syn):
+    """With sensor_delay d the servos see the plant d earlier: the same tick 0, then apart.
+
+    Tick 0 sees the initial state either way (the history before t = 0 is that state); the
+    torques of a delayed run at tick k are those of the servos fed with the state at
+    t_k - d, so the runs part once the plant has moved.
+    """
+    a = cl.run(syn, 0.05, bm=bm)
+    b = cl.run(syn, 0.05, bm=bm, sensor_delay=0.004)
+    assert np.array_equal(a['torques'][0], b['torques'][0])
+    assert not np.array_equal(a['torques'][5:], b['torques'][5:])
+    assert np.array_equal(b['torques'], cl.run(syn, 0.05, bm=bm, sensor_delay=0.004)['torques'])
+
+
+def test_the_level_gait_walks_a_minute_with_the_whole_fig18(syn):
+    """Lock-step, feedforward and the automatic compensating block: 60 s upright.
+
+    Measured contact: at most 5 of the 30000 ticks without ground force (the measured run
+    has 1); the centre of pressure within 2.5 cm of the ZMP law (median) in single support;
+    both compensation paths act.
+    """
+    s = cl.summarize(cl.run(syn, 60.0, compensation='auto'))
+    assert not s['fallen'] and s['walked_s'] == 60.0
+    assert s['no_force_ticks'] <= 5
+    assert s['cop_err_median_m'] < 0.025, s
+    assert s['path_share']['transducer'] > 0.02 and s['path_share']['gyro'] > 0.5
+    assert abs(s['heading_deg']) < 10.0 and s['distance_m'] > 40.0

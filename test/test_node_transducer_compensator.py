@@ -191,7 +191,7 @@ def test_compensator_paths_match_the_reference(rclpy_context, synergy_file, spin
     js = _states(syn, t, dq_offset=0.02)
     t = js.header.stamp.sec + js.header.stamp.nanosec * 1e-9     # the stamp's time exactly
     dM = tick(1, js)
-    expect = -ref.comp['l'].moments_from_increments(0.3, -0.2, t=t, gain=1.0)
+    expect = -ref.p.gain * ref.comp['l'].moments_from_increments(0.3, -0.2, t=t, gain=1.0)
     np.testing.assert_allclose(dM, expect, rtol=1e-9, atol=1e-9)
     assert cn.path == 'transducer' and np.abs(dM).max() > 1e-3
     # a pad unloads: the gyro path

@@ -191,7 +191,7 @@ def test_construction_only_parameters_are_read_only(rclpy_context, synergy_file)
                     ('tau_a', 0.05), ('tau_max', 300.0), ('joint', 'l_knee')):
         res = sv.set_parameters([Parameter(name, value=v)])[0]
         assert not res.successful, name
-    assert sv.p['bandwidth_hz'] == 5.0
+    assert sv.p['bandwidth_hz'] == 6.0
     sv.destroy_node()
 
 

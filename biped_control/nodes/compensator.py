@@ -79,6 +79,11 @@ PARAMS = (
                   lo=0.0, hi=1e6, read_only=True),
     ParameterSpec('tau', _DEFAULT.tau, 'interval (s) of eq. 21 after which J vanishes',
                   lo=1e-4, hi=10.0, read_only=True),
+    ParameterSpec('deviations', _DEFAULT.deviations, 'what enters the measured beta of eq. 25 '
+                  '(both: joints and foot tipping as printed; tipping; internal: joints only)',
+                  choices=('both', 'tipping', 'internal'), read_only=True),
+    ParameterSpec('gain', _DEFAULT.gain, 'factor on the moments of eq. 30 (both paths)',
+                  lo=0.0, hi=2.0, read_only=True),
     ParameterSpec('enabled', True, 'publish dM (false: zeros)'),
     ParameterSpec('sync', False, 'compute a tick only with that tick\'s imu and transducer '
                   'feedback (lock-step: same-tick dM whatever the arrival order); false: with '
@@ -104,7 +109,8 @@ class CompensatorNode(BipedNode):
             raise ValueError('parameter synergy_file is required')
         self.synergy = syn = load_synergy(self.p['synergy_file'])
         self.params = CompensationParams(c0=self.p['c0'], c1=self.p['c1'], c2=self.p['c2'],
-                                         tau=self.p['tau'])
+                                         tau=self.p['tau'], deviations=self.p['deviations'],
+                                         gain=self.p['gain'])
         # per synergy: (GyroCompensation: eqs. 19-30 along it, its FunctionGenerators)
         self.blocks = {id(syn): (GyroCompensation(syn, self.params),   # ValueError on a bad
                                  FunctionGenerators(syn, 0.0))}        # eq. 24

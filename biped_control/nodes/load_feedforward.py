@@ -43,7 +43,7 @@ from .function_generator import (_ns_duration, grid_start, knots_ns, make_schedu
                                  PROGRAM_PARAMS, ProgramClock, switch_to, window_rule)
 
 SERVO_PARAMS = (
-    ParameterSpec('bandwidth_hz', 5.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
+    ParameterSpec('bandwidth_hz', 6.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
                   '(2 pi f_n)^2, J the geometric mean of A[j, j] over the period', lo=0.1,
                   hi=20.0, read_only=True),
     ParameterSpec('frontal_bandwidth_hz', 1.0, 'bandwidth of the frontal (theta) drive (Hz)',
