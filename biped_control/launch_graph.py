@@ -232,12 +232,19 @@ def make_scenario(cfg: dict, plan: list, log=print, context_kwargs: dict | None 
                             f"stamped t = {gc['t']:g} s"])
 
     def send():
-        for ev in list(node.events):
-            pub, msg, need, what = ev
-            if pub.get_subscription_count() >= need:
-                pub.publish(msg)
-                node.events.remove(ev)
-                log(f'  sent {what}')
+        # the timer may fire once more while Ctrl-C shuts the context down: then do nothing
+        if not node.context.ok():
+            return
+        try:
+            for ev in list(node.events):
+                pub, msg, need, what = ev
+                if pub.get_subscription_count() >= need:
+                    pub.publish(msg)
+                    node.events.remove(ev)
+                    log(f'  sent {what}')
+        except Exception:                    # noqa: B902 - rclpy raises several kinds here
+            if node.context.ok():
+                raise
 
     def on_diag(msg):
         for st in msg.status:
@@ -640,6 +647,7 @@ def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
         zt = zmp_tracking(run, Synergy.load(cfg['synergy_file']), bm)
         res['zmp_error_single_support_m'] = {k: zt[k] for k in ('median', 'p95')}
         res['ticks_without_ground_force'] = zt['ticks_without_support']
+        res['transducer_valid_in_single_support'] = zt['transducer_valid']
     return res
 
 

@@ -213,30 +213,39 @@ def measured_zmp(run: dict, bm) -> dict:
 
 
 def zmp_tracking(run: dict, syn, bm) -> dict:
-    """Return the measured ZMP against the programmed one, relative to the anchor foot.
+    """Return the measured ZMP against the programmed one, by MEASURED contact.
 
     Per tick: the programmed ZMP of the synergy at the tick's phase relative to the anchor's
     sole point N (``syn.zmp - syn.anchor_pos``), and the measured ZMP (CoP of the six pad
     forces, :func:`measured_zmp`) relative to the same foot's N, taken from its pad A at
-    (-d1, 0) in the (flat) foot frame.  ``syn`` is the base synergy (one period).  Returns
-    ``error`` (m, NaN without ground force), ``single`` (single-support mask) and the summary
-    ``median`` / ``p95`` over the single-support ticks.
+    (-d1, 0) in the (flat) foot frame.  ``syn`` is the base synergy (one period).  A tick is
+    in single support when exactly one foot's pads carry 1 N or more (the forces, not the
+    program's phase).  Returns ``error`` (m, NaN without ground force), ``single`` (the
+    measured single-support mask), the summary ``median`` / ``p95`` over those ticks, the
+    ticks without ground force and ``transducer_valid`` (the share of measured single support
+    in which the three pads of the loaded foot carry 10 N or more: the condition of eqs.
+    35-39).
     """
     z = measured_zmp(run, bm)
     d1 = float(bm.params.transducers.d1)
     n, T, ns = len(z['zmp']), syn.period, len(syn.t)
-    err, single = np.full(n, np.nan), np.zeros(n, dtype=bool)
+    f = np.asarray(run['forces'][:n], dtype=float).reshape(n, 2, 3)
+    foot = f.sum(axis=2)
+    single = (foot >= 1.0).sum(axis=1) == 1
+    stance = np.argmax(foot, axis=1)
+    valid = single & np.all(f[np.arange(n), stance] >= 10.0, axis=1)
+    err = np.full(n, np.nan)
     for k in range(n):
         i = min(int((run['t'][k] % T) / T * ns), ns - 1)
         side = int(syn.anchor[i])
         meas = z['zmp'][k] - (z['pads'][k][3 * side] + np.array([d1, 0.0]))
         err[k] = np.linalg.norm(meas - (syn.zmp[i] - syn.anchor_pos[i])[:2])
-        single[k] = syn.alpha[i] > 0.999
     e = err[single & np.isfinite(err)]
     return {'error': err, 'single': single,
             'median': float(np.median(e)) if len(e) else None,
             'p95': float(np.percentile(e, 95)) if len(e) else None,
-            'ticks_without_support': int(np.sum(~np.isfinite(err)))}
+            'ticks_without_support': int(np.sum(~np.isfinite(err))),
+            'transducer_valid': float(np.sum(valid) / max(1, np.sum(single)))}
 
 
 def zmp_plot(run: dict, syn, bm, folder: Path, window: float = 1.2, panels: int = 6) -> None:

@@ -1,6 +1,6 @@
 # biped_control: the node graph of Fig. 18 as started by launch_graph (biped_control/launch_graph.py).
 graph:
-  synergy_file: out/synergy/level_flat/synergy.npz   # written by `bash .ci/main` (synthesize_gait)
+  synergy_file: out/synergy/level/synergy.npz   # written by `bash .ci/main` (synthesize_gait)
   mode: composed            # composed: all nodes in one process; processes: one per node
   timing: lockstep          # lockstep: the plant steps when all 8 servo commands arrived; realtime
   control_period: 0.002     # s, one control tick (an integer number of physics steps)
@@ -8,8 +8,8 @@ graph:
                             # publishers run on sim time, and they need it at their publish period
   duration: 10.0            # s of sim time to walk
   feedforward: true         # superimpose K_j(t) on phi_j(t) (the load feedforward of Fig. 18)
-  compensation: none        # none | gyro | transducer | auto (the compensating-moment block)
-  bandwidth_hz: 5.0         # leg and trunk servos (kp = J (2 pi f)^2, J geometric mean of A[j,j])
+  compensation: auto        # none | gyro | transducer | auto (the compensating-moment block)
+  bandwidth_hz: 6.0         # leg and trunk servos (kp = J (2 pi f)^2, J geometric mean of A[j,j])
   frontal_bandwidth_hz: 1.0 # frontal (theta) servo
   out: runs                 # run folders are made below this
   bag: true                 # record a rosbag2 (MCAP) of the topics into the run folder

@@ -10,7 +10,7 @@
 # namespace.
 /**:
   ros__parameters:
-    synergy_file: out/synergy/level_flat/synergy.npz   # relative to the working directory
+    synergy_file: out/synergy/level/synergy.npz   # relative to the working directory
 /**/plant_simulator:
   ros__parameters:
     clock_every: 10              # /clock every 20 ms: all the program publishers need

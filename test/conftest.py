@@ -55,6 +55,28 @@ def rclpy_context() -> Iterator[object]:
 
 
 @pytest.fixture(scope='session')
+def level_synergies(tmp_path_factory):
+    """Synthesize the shipped level gait once per session: S = 1 and S = 0.9 (full resolution).
+
+    Returns {S: path}; S = 0.9 starts from S = 1's solution.  test_synergy checks them, the
+    graph tests walk them (a gait_change goes from S = 1 to 0.9).
+    """
+    from biped_control.model import BipedModel
+    from biped_control.synthesize import synthesize_gait
+
+    bm = BipedModel()
+    folder = tmp_path_factory.mktemp('level')
+    out = {}
+    syn, _ = synthesize_gait(bm, 'level', 1.0)
+    out[1.0] = folder / 'level.npz'
+    syn.save(out[1.0])
+    syn09, _ = synthesize_gait(bm, 'level', 0.9, y0=syn.meta['Y0'])
+    out[0.9] = folder / 'level_S0.9.npz'
+    syn09.save(out[0.9])
+    return out
+
+
+@pytest.fixture(scope='session')
 def synergy_file(tmp_path_factory):
     """Synthesize a coarse level-gait synergy once per session; return its path."""
     from biped_control.gait import KinematicProgram, load_gait
