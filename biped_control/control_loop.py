@@ -67,7 +67,8 @@ The compensating block (docs/bench/closed_loop.md for the figures)
       gait falls within about a second.  The default is what the drives can realize: the
       measured joint angles with xi = 0 (``'internal'``: an inertia-weighted PD with the
       support-phase inertia A(t)) at 0.3 of eq. 30's moments; it walks 10 minutes and lowers
-      the RMS joint error from 0.15 to 0.10 deg.
+      the RMS joint error from 0.15 to 0.10 deg, but turns the walker by 18 deg in that time
+      and survives no larger pushes; the shipped graph runs the transducer path.
     * The transducer method (eqs. 35-39) is valid only while the three pads of the anchor are
       loaded; on the level gait that is about 30 % of the measured single support (the lateral
       margin of the pad triangle is small); ``'auto'`` takes it then and the gyro path

@@ -8,7 +8,8 @@ graph:
                             # publishers run on sim time, and they need it at their publish period
   duration: 10.0            # s of sim time to walk
   feedforward: true         # superimpose K_j(t) on phi_j(t) (the load feedforward of Fig. 18)
-  compensation: auto        # none | gyro | transducer | auto (the compensating-moment block)
+  compensation: transducer  # none | gyro | transducer | auto (the compensating-moment block;
+                            # the gyro path turns the walker: docs/bench/closed_loop.md)
   bandwidth_hz: 6.0         # leg and trunk servos (kp = J (2 pi f)^2, J geometric mean of A[j,j])
   frontal_bandwidth_hz: 1.0 # frontal (theta) servo
   out: runs                 # run folders are made below this

@@ -177,15 +177,16 @@ def test_sensor_delay_feeds_older_readings(bm, syn):
 
 
 def test_the_level_gait_walks_a_minute_with_the_whole_fig18(syn):
-    """Lock-step, feedforward and the automatic compensating block: 60 s upright.
+    """Lock-step, feedforward and the transducer path of the compensating block: 60 s upright.
 
-    Measured contact: at most 5 of the 30000 ticks without ground force (the measured run
-    has 1); the centre of pressure within 2.5 cm of the ZMP law (median) in single support;
-    both compensation paths act.
+    (The shipped configuration, config/graph.yaml.)  Measured contact: at most 5 of the
+    30000 ticks without ground force (the measured run has none); the centre of pressure
+    within 2.5 cm of the ZMP law (median) in single support; the transducer path acts; the
+    heading stays within 5 deg.
     """
-    s = cl.summarize(cl.run(syn, 60.0, compensation='auto'))
+    s = cl.summarize(cl.run(syn, 60.0, compensation='transducer'))
     assert not s['fallen'] and s['walked_s'] == 60.0
     assert s['no_force_ticks'] <= 5
     assert s['cop_err_median_m'] < 0.025, s
-    assert s['path_share']['transducer'] > 0.02 and s['path_share']['gyro'] > 0.5
-    assert abs(s['heading_deg']) < 10.0 and s['distance_m'] > 40.0
+    assert s['path_share']['transducer'] > 0.05
+    assert abs(s['heading_deg']) < 5.0 and s['distance_m'] > 40.0

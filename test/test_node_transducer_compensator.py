@@ -236,7 +236,8 @@ def test_auto_mode_in_the_chain(rclpy_context, synergy_file, spin_until):
     i, t = _single_support_sample(syn)
     over = [Parameter('synergy_file', value=str(synergy_file))]
     tf = TransducerFeedback(context=rclpy_context, parameter_overrides=over)
-    cn = CompensatorNode(context=rclpy_context, parameter_overrides=over)
+    cn = CompensatorNode(context=rclpy_context,
+                         parameter_overrides=over + [Parameter('mode', value='auto')])
     probe = Node('probe', context=rclpy_context)
     forces = probe.create_publisher(JointState, 'foot_forces', QOS_CONTROL)
     imu = probe.create_publisher(Imu, 'imu', QOS_CONTROL)

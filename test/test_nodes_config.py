@@ -50,7 +50,7 @@ def sections(path: Path = NODES_YAML) -> dict[str, dict]:
     return out
 
 
-def plan(compensation: str = 'auto') -> dict[str, tuple[str, dict]]:
+def plan(compensation: str = 'transducer') -> dict[str, tuple[str, dict]]:
     """Return {node name: (module, parameters)} of launch_graph's plan for config/graph.yaml."""
     cfg = load_graph_config(None)
     cfg['compensation'] = compensation

@@ -70,7 +70,8 @@ MODES = ('gyro', 'transducer', 'auto')
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz (ideal synergy, A(t) of eq. 28, B of 25)',
                   read_only=True),
-    ParameterSpec('mode', 'auto', 'which compensation path', choices=MODES),
+    ParameterSpec('mode', 'transducer', 'which compensation path (the gyro path turns the '
+                  'walker over long walks: docs/bench/closed_loop.md)', choices=MODES),
     ParameterSpec('c0', _DEFAULT.c0, 'eq. 19 weight of the angle deviation (1/s^2 units)',
                   lo=0.0, hi=1e6, read_only=True),
     ParameterSpec('c1', _DEFAULT.c1, 'eq. 19 weight of the rate deviation (1/s units)',
