@@ -21,7 +21,8 @@ biped_control.control_loop.run, lock-step, deterministic; the synergy of `bash .
   heading, the centre of pressure against the ZMP law by measured contact, the ticks without
   ground force, the share of single support in which the transducer method is valid;
 * ``latency``: 60 s with sensor_delay 0.002 and 0.005 s, and at 100, 200 and 500 Hz control;
-* ``mass``: 60 s with every segment mass of the plant 5 and 10 % above and below the model's;
+* ``mass``: 60 s with every segment mass of the plant 5 and 10 % above and below the model's,
+  without and with the load estimate (control_loop.run's ``load_estimate``);
 * ``push``: the largest trunk push (0.1 s, sagittal +x and lateral +y, at four phases of the
   step) survived for 3 s, by bisection, with each compensation mode.
 
@@ -79,13 +80,16 @@ def section_latency(syn, seconds=60.0):
 
 
 def section_mass(syn, seconds=60.0):
-    """Walk with the plant's masses off the model's."""
+    """Walk with the plant's masses off the model's, without and with the load estimate."""
     out = {}
-    for mode in ('none', 'auto'):
-        for scale in (0.9, 0.95, 1.05, 1.1):
-            f = figures(cl.run(syn, seconds, compensation=mode, plant_mass_scale=scale))
-            out[f'{mode}, x{scale}'] = f
-            print(f'mass {mode} x{scale}: walked {f["walked_s"]:.2f} s', flush=True)
+    for mode in ('none', 'transducer'):
+        for le in (0.0, 1.0):
+            for scale in (0.9, 0.95, 1.05, 1.1):
+                f = figures(cl.run(syn, seconds, compensation=mode, plant_mass_scale=scale,
+                                   load_estimate=le))
+                key = f'{mode}, x{scale}' + (f', load estimate {le:g} s' if le else '')
+                out[key] = f
+                print(f'mass {key}: walked {f["walked_s"]:.2f} s', flush=True)
     return out
 
 

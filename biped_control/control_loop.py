@@ -154,9 +154,13 @@ class LoadFeedforward:
         return self.program.at(self.t0 + t)
 
     def equivalent_input(self, t: float, dphi_ref: np.ndarray,
-                         params: Sequence[ServoParams]) -> np.ndarray:
-        """Return K_j(t) [rad] of the 8 drives: ``(F_L + tau_a F_L' + kd phi_j') / kp``."""
+                         params: Sequence[ServoParams], scale: float = 1.0) -> np.ndarray:
+        """Return K_j(t) [rad] of the 8 drives: ``(F_L + tau_a F_L' + kd phi_j') / kp``.
+
+        ``scale`` multiplies the loads (the load estimate of :func:`run`).
+        """
         F, dF = self.loads(t)
+        F, dF = scale * F, scale * dF
         return np.array([float(equivalent_input(F[j], dF[j], 0.0, dphi_ref[j], params[j])[0])
                          for j in range(_N8)])
 
@@ -376,7 +380,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         comp_params: CompensationParams | None = None, t0: float = 0.0,
         stop_on_fall: bool = True, rigid_parallelogram: bool = True,
         torque0: str = 'loads', sensor_delay: float = 0.0,
-        plant_mass_scale: float = 1.0) -> dict:
+        plant_mass_scale: float = 1.0, load_estimate: float = 0.0) -> dict:
     """Run the loop of Fig. 18 for ``duration`` seconds of simulated time; return the record.
 
     ``feedforward`` switches the signal generator (``K_j = 0`` when off, at the same gains).
@@ -392,6 +396,11 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     earlier (a transport delay such as a message hop of the node graph; 0: the reading of the
     same tick, i.e. lock-step); deterministic.  ``plant_mass_scale`` scales every mass and
     inertia of the simulated biped, not of the model the synergy and K_j come from.
+    ``load_estimate`` (seconds; 0: off) estimates the loads from the transducers: over a
+    stride the mean vertical ground force is the weight (the vertical momentum is periodic),
+    so its ratio to the model's weight, low-passed with this time constant, scales every
+    F_Lj of K_j.  Every inverse-dynamics load scales with a uniform mass error, so this
+    corrects one exactly once the estimate has settled (``load_scale`` in the record).
 
     Returns a dict of arrays over the ticks: ``t`` (N,), ``q``, ``dq``, ``q_ref``, ``torques``,
     ``dM`` (N, 8), ``zmp`` (measured CoP, N x 3, NaN without support), ``zmp_ref`` (the law
@@ -432,6 +441,8 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     trans_c = TransducerCompensation(syn, bm, comp_params) \
         if compensation in ('transducer', 'auto') else None
     threshold = gyro_c.p.threshold
+    weight = bm.total_mass * -float(bm.model.opt.gravity[2])
+    scale = 1.0
     td = bm.params.transducers
     pushes = sorted([push] if isinstance(push, Push) else list(push or ()), key=lambda p: p.t)
     N = int(round(duration / control_dt))
@@ -441,6 +452,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     rec['t'] = np.arange(N) * control_dt
     rec['anchor'] = np.zeros(N, dtype=int)
     rec['path'] = np.zeros(N, dtype=int)
+    rec['load_scale'] = np.ones(N)
     t_fall = math.nan
     n_done = N
     # sensor readings at every physics step of the last n_delay steps (oldest first)
@@ -475,7 +487,12 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         else:
             dM = np.zeros(_N8)
             path = 'none'
-        K = ff.equivalent_input(t, dref, sp) if feedforward else np.zeros(_N8)
+        if load_estimate > 0.0:
+            # the load estimate: the mean vertical ground force is the weight (the vertical
+            # momentum is periodic), so its ratio to the model's weight scales every F_Lj
+            a_le = 1.0 - math.exp(-control_dt / load_estimate)
+            scale += a_le * (float(np.sum(forces)) / weight - scale)
+        K = ff.equivalent_input(t, dref, sp, scale) if feedforward else np.zeros(_N8)
         tq = np.array([servos[j].step(control_dt, ref[j] + K[j], q[j], dq[j], dM[j])
                        for j in range(_N8)])
         q, dq, forces, _, _, pads, soles = now
@@ -491,6 +508,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         rec['base_pos'][k], rec['base_quat'][k] = pos, bq
         rec['anchor'][k] = SIDES.index(anchor)
         rec['path'][k] = PATHS.index(path)
+        rec['load_scale'][k] = scale
         rec['tipping'][k] = xi
         if plant.fallen():
             t_fall = t

@@ -190,3 +190,15 @@ def test_the_level_gait_walks_a_minute_with_the_whole_fig18(syn):
     assert s['cop_err_median_m'] < 0.025, s
     assert s['path_share']['transducer'] > 0.05
     assert abs(s['heading_deg']) < 5.0 and s['distance_m'] > 40.0
+
+
+def test_the_load_estimate_carries_a_lighter_plant(syn):
+    """Plant masses 5 % below the model's: the load estimate keeps the biped walking.
+
+    K_j of the model's loads topples it within 10 s; with the load estimate (the transducers'
+    mean force over the model's weight) it walks.
+    """
+    off = cl.run(syn, 10.0, plant_mass_scale=0.95)
+    on = cl.run(syn, 10.0, plant_mass_scale=0.95, load_estimate=1.0)
+    assert off['fallen'] and not on['fallen']
+    assert abs(on['load_scale'][-1] - 0.95) < 0.03
