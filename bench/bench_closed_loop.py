@@ -132,7 +132,11 @@ def section_push(syn, start=2.0):
 def markdown(results: dict) -> str:
     """Return the results as Markdown tables."""
     lines = ['# Closed loop of Fig. 18 (reference loop, lock-step)', '',
-             f'Synergy: `{results["synergy"]}`; command: `{results["command"]}`.', '']
+             f'Synergy: `{results["synergy"]}`.  Commands (from the repository root, after '
+             '`source .ci/env.sh`):', '']
+    for sec, cmd in results.get('commands', {}).items():
+        lines.append(f'* {sec}: `{cmd.strip()}`')
+    lines.append('')
 
     def table(title, rows):
         lines.extend([f'## {title}', '', '| run | walked s | CoP median cm | CoP p95 cm | '
@@ -170,14 +174,18 @@ def main(argv=None):
     ap.add_argument('--out', default='docs/bench/closed_loop')
     a = ap.parse_args(argv)
     syn = Synergy.load(a.synergy)
-    results = {'synergy': a.synergy, 'seconds': a.seconds,
-               'command': 'python bench/bench_closed_loop.py ' + ' '.join(argv or sys.argv[1:])}
+    out = Path(a.out)
+    # sections not run this time keep their earlier results
+    old = out.with_suffix('.json')
+    results = json.loads(old.read_text()) if old.exists() else {}
+    cmd = 'python bench/bench_closed_loop.py ' + ' '.join(argv or sys.argv[1:])
+    results.update({'synergy': a.synergy, 'seconds': a.seconds})
+    results.setdefault('commands', {}).update({sec: cmd for sec in a.sections})
     for sec in a.sections:
         fn = {'long': lambda: section_long(syn, a.seconds),
               'latency': lambda: section_latency(syn), 'mass': lambda: section_mass(syn),
               'push': lambda: section_push(syn)}[sec]
         results[sec] = fn()
-    out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix('.json').write_text(json.dumps(results, indent=2, default=float))
     out.with_suffix('.md').write_text(markdown(results))

@@ -283,6 +283,11 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
     from .nodes.plant_simulator import UNSTABLE_STATUS
     procs = []
     env = dict(os.environ)
+    # no node renders: without MUJOCO_GL, `import mujoco` probes for GLFW by running
+    # `python -c` helpers, which print a BrokenPipeError traceback into our output when
+    # Ctrl-C ends a node still starting up
+    if not env.get('MUJOCO_GL'):
+        env['MUJOCO_GL'] = 'disable'
     plan = node_plan(cfg)
     rclpy.init()
     nodes = []
