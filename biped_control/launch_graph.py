@@ -48,7 +48,7 @@ LEG_AND_TRUNK = COORDS   # one function generator and one servo per drive
 GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'feedforward',
               'compensation', 'bandwidth_hz', 'frontal_bandwidth_hz', 'out', 'bag',
               'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
-              'stall_timeout')
+              'stall_timeout', 'sensor_delay')
 #: Wall time (s) without a tick after which a graph that has started counts as hung (the
 #: default of ``stall_timeout``).  Before the plant's first tick the limit is STARTUP_S or
 #: four stall_timeouts, whichever is longer (18 processes take 10 s to start on 2 busy cores).
@@ -87,6 +87,7 @@ def load_graph_config(path: str | None) -> dict:
             'out': get(g, 'out', 'graph', 'str'),
             'bag': get(g, 'bag', 'graph', 'bool'),
             'clock_period': get(g, 'clock_period', 'graph', lo=0.0, hi=0.05, default=0.02),
+            'sensor_delay': get(g, 'sensor_delay', 'graph', lo=0.0, hi=0.1, default=0.0),
             'stall_timeout': get(g, 'stall_timeout', 'graph', lo=1.0, hi=3600.0,
                                  default=STALL_TIMEOUT_S),
             'push': None,
@@ -148,7 +149,7 @@ def node_plan(cfg: dict) -> list:
     plan = [('plant_simulator', 'PlantSimulator', 'plant_simulator',
              {**common, 'mode': cfg['timing'],
               'control_period': cfg['control_period'], 'duration': cfg['duration'],
-              'clock_every': clock_every(cfg)}),
+              'clock_every': clock_every(cfg), 'sensor_delay': cfg.get('sensor_delay', 0.0)}),
             ('load_feedforward', 'LoadFeedforward', 'load_feedforward',
              {**common, **servo, **library})]
     for j in LEG_AND_TRUNK:
@@ -677,6 +678,10 @@ def check_graph(cfg: dict) -> None:
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
         raise ConfigError(f"graph.control_period: {cfg['control_period']} s must be an "
                           f'integer multiple of the model timestep {ts} s')
+    ratio = cfg.get('sensor_delay', 0.0) / ts
+    if abs(ratio - round(ratio)) > 1e-6:
+        raise ConfigError(f"graph.sensor_delay: {cfg['sensor_delay']} s must be an integer "
+                          f'multiple of the model timestep {ts} s')
     pu = cfg.get('push')
     if pu:
         if mujoco.mj_name2id(bm.model, mujoco.mjtObj.mjOBJ_BODY, pu['body']) <= 0:

@@ -334,3 +334,26 @@ def test_a_push_with_the_compensator_in_the_loop(level_file, tmp_path, mode):
     assert res['rejected_messages'] == 0
     dM = run['compensation']
     assert len(dM) > 1000 and np.max(np.abs(dM)) > 1.0      # the block did act
+
+
+def test_sensor_delay_in_the_graph(level_file, tmp_path):
+    """graph.sensor_delay: the servos and blocks see the plant that much late, exactly.
+
+    With 4 ms (two ticks) the joint_states of ticks 0-2 hold the initial state (the history
+    before t = 0 is that state) and tick 3 holds the state at 2 ms, which is the undelayed
+    run's tick 1 (both runs gave the same commands in tick 0).
+    """
+    _, a = _run(_cfg(level_file, tmp_path, duration=0.02), tmp_path / 'a')
+    _, b = _run(_cfg(level_file, tmp_path, duration=0.02, sensor_delay=0.004), tmp_path / 'b')
+
+    def at(run, t):
+        k = int(np.flatnonzero(np.isclose(run['t'], t))[0])
+        return run['q'][k]
+
+    for t in (0.0, 0.002, 0.004):
+        np.testing.assert_array_equal(at(b, t), at(a, 0.0))
+    np.testing.assert_array_equal(at(b, 0.006), at(a, 0.002))
+    assert not np.array_equal(at(a, 0.002), at(a, 0.0))
+    with pytest.raises(ValueError, match='sensor_delay'):
+        from biped_control.launch_graph import check_graph
+        check_graph(_cfg(level_file, tmp_path, sensor_delay=0.0015))

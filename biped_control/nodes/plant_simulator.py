@@ -60,6 +60,7 @@ Run: ``ros2 run biped_control plant_simulator --ros-args
 from __future__ import annotations
 
 from array import array
+from collections import deque
 import json
 from pathlib import Path
 import time
@@ -106,6 +107,10 @@ PARAMS = (
     ParameterSpec('start_push_publishers', 0, 'publish the first tick only once push has this '
                   'many publishers (a scenario that will send one)', lo=0, hi=1000,
                   read_only=True),
+    ParameterSpec('sensor_delay', 0.0, 'seconds (a multiple of the model timestep) by which '
+                  'joint_states, foot_forces and imu lag the plant: what the servos and the '
+                  'feedback blocks see is that old (deterministic in lock-step)',
+                  lo=0.0, hi=0.1, read_only=True),
     ParameterSpec('publish_clock', True, 'publish the sim time on /clock'),
     ParameterSpec('clock_every', 1, 'publish /clock every this many ticks (each node on sim '
                   'time pays one callback per /clock message)', lo=1, hi=1000),
@@ -137,6 +142,11 @@ class PlantSimulator(BipedNode):
             raise ValueError(f'parameter control_period = {period} s must be an integer '
                              f'multiple of the model timestep {ts} s')
         self.period_ns = int(round(period * 1e9))
+        d_ratio = self.p['sensor_delay'] / ts
+        self.n_delay = int(round(d_ratio))
+        if abs(d_ratio - self.n_delay) > 1e-6:
+            raise ValueError(f"parameter sensor_delay = {self.p['sensor_delay']} s must be an "
+                             f'integer multiple of the model timestep {ts} s')
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
         self.synergy = load_synergy(self.p['synergy_file'])
@@ -161,6 +171,10 @@ class PlantSimulator(BipedNode):
         self.push_log = []         # (sim time applied, body, force) of every push applied
         self.done = Future()       # completed when the duration is reached
         self._wall_start = self._wall_end = None   # perf_counter at the first step, at the end
+        # sensor readings of the last n_delay physics steps (oldest first), when delayed
+        self.past: deque = deque(maxlen=self.n_delay + 1)
+        if self.n_delay:
+            self.past.append(self._reading())
         self._messages()
         self.pub_clock = self.create_publisher(ClockMsg, '/clock', QOS_CONTROL)
         self.pub_forces = self.create_publisher(JointState, 'foot_forces', QOS_CONTROL)
@@ -193,6 +207,13 @@ class PlantSimulator(BipedNode):
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
     # ------------------------------------------------------------------ output
+    def _reading(self) -> tuple:
+        """Return the sensors now: (joint angles, rates, pad forces, gyro, accel, quat)."""
+        pl = self.plant
+        q, dq = pl.joint_state()
+        gyro, acc, quat = pl.imu()
+        return q, dq, pl.transducer_forces(), gyro, acc, quat
+
     def _messages(self) -> None:
         """Build the per-tick messages once; publish_tick refills them (no per-tick allocs)."""
         self._m_clock = ClockMsg()
@@ -204,32 +225,35 @@ class PlantSimulator(BipedNode):
         self._m_state = JointState(name=list(COORDS))
 
     def publish_tick(self, force_clock: bool = False) -> None:
-        """Publish the current tick's state: /clock, imu, base_pose, foot_forces, joint_states."""
+        """Publish the current tick's state: /clock, imu, base_pose, foot_forces, joint_states.
+
+        With ``sensor_delay`` the sensors (imu, foot_forces, joint_states) are the readings of
+        that much earlier, stamped with the current tick; base_pose (the recorder's ground
+        truth) is current.
+        """
         stamp = self._stamp()
-        pl = self.plant
         if self.p['publish_clock'] and (force_clock or self.tick % self.p['clock_every'] == 0):
             self._m_clock.clock = stamp
             self.pub_clock.publish(self._m_clock)
+        q_c, dq, forces, gyro, acc, quat = self.past[0] if self.n_delay else self._reading()
         # the sensors nobody listens to (no compensator, no recorder) cost nothing
         if self.pub_imu.get_subscription_count():
-            self._publish_imu(stamp)
+            self._publish_imu(stamp, gyro, acc, quat)
         if self.pub_pose.get_subscription_count():
             self._publish_pose(stamp)
         if self.pub_forces.get_subscription_count():
             self._m_forces.header.stamp = stamp
-            self._m_forces.effort = array('d', pl.transducer_forces().tolist())
+            self._m_forces.effort = array('d', forces.tolist())
             self.pub_forces.publish(self._m_forces)
-        qc, dq = pl.joint_state()
         js = self._m_state
         js.header.stamp = stamp
-        js.position = array('d', qc.tolist())
+        js.position = array('d', q_c.tolist())
         js.velocity = array('d', dq.tolist())
         js.effort = array('d', self.applied.tolist())
         self.pub_state.publish(js)
         self._sent = (self.tick * self.period_ns, time.perf_counter(), set())
 
-    def _publish_imu(self, stamp) -> None:
-        gyro, acc, quat = self.plant.imu()
+    def _publish_imu(self, stamp, gyro, acc, quat) -> None:
         imu = self._m_imu
         imu.header.stamp = stamp
         o, av, la = imu.orientation, imu.angular_velocity, imu.linear_acceleration
@@ -268,7 +292,12 @@ class PlantSimulator(BipedNode):
             self._apply_push(*self.pushes_due.pop(0)[1:])
         if self._wall_start is None:
             self._wall_start = time.perf_counter()
-        self.plant.step(torques, self.n_sub)
+        if self.n_delay:
+            for _ in range(self.n_sub):
+                self.plant.step(torques, 1)
+                self.past.append(self._reading())
+        else:
+            self.plant.step(torques, self.n_sub)
         why = self.plant.instability()
         if why is not None:
             self._stop_unstable(why)
