@@ -91,7 +91,8 @@ from .program import (default_tau_max, LoadProgram, make_servo_params,  # noqa: 
                       reflected_inertia)
 from .servo import equivalent_input, PneumaticServo, ServoParams
 from .synergy import Synergy
-from .transducer import acceleration_sensitivities, all_loaded, solve_increments
+from .transducer import (acceleration_sensitivities, all_loaded, measured_support,
+                         solve_increments)
 
 #: Compensation modes of :func:`run` ('auto': the transducer path while the anchor foot's three
 #: pads are loaded, the gyro path otherwise, as the compensator node does).
@@ -555,18 +556,13 @@ def summarize(res: dict, settle: float = 0.0, threshold: float = 10.0) -> dict:
     e = (res['q'] - res['q_ref'])[sel]
     rms = np.degrees(np.sqrt(np.mean(e ** 2, axis=0))) if len(e) else np.full(8, np.nan)
     z, zr = res['zmp'][sel], res['zmp_ref'][sel]
-    f = res['forces'][sel].reshape(-1, 2, 3)
     a = res['anchor'][sel]
-    foot = f.sum(axis=2)                                  # (n, 2) load per foot
-    on = foot >= 1.0
-    single = on.sum(axis=1) == 1
-    double = on.sum(axis=1) == 2
-    none = ~on.any(axis=1)
-    stance = np.argmax(foot, axis=1)
+    ms = measured_support(res['forces'][sel], threshold=threshold)
+    single, double, none, stance, pads = (ms[k] for k in ('single', 'double', 'none', 'stance',
+                                                          'pads'))
     err = np.hypot(*(z[:, :2] - zr[:, :2]).T)
     ok = np.isfinite(err)
     ss = single & ok
-    pads = f[np.arange(len(stance)), stance]             # (n, 3) of the loaded foot
     n_ss = max(1, int(np.sum(single)))
     walked = res['t_fall'] if res['fallen'] else res['duration']
     path = res.get('path', np.zeros(len(t), dtype=int))[sel]
@@ -585,8 +581,7 @@ def summarize(res: dict, settle: float = 0.0, threshold: float = 10.0) -> dict:
             'support_share': {'single': float(np.mean(single)), 'double': float(np.mean(double)),
                               'none': float(np.mean(none))},
             'stance_mismatch_frac': float(np.sum(single & (stance != a)) / n_ss),
-            'transducer_valid_frac': float(np.sum(single & np.all(pads >= threshold, axis=1))
-                                           / n_ss),
+            'transducer_valid_frac': float(np.sum(ms['valid']) / n_ss),
             'tipping_frac': float(np.sum(single & np.any(pads < 1.0, axis=1)) / n_ss),
             'path_share': {nm: float(np.mean(path == k)) for k, nm in enumerate(PATHS)},
             'heading_deg': heading,

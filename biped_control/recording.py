@@ -229,11 +229,9 @@ def zmp_tracking(run: dict, syn, bm) -> dict:
     z = measured_zmp(run, bm)
     d1 = float(bm.params.transducers.d1)
     n, T, ns = len(z['zmp']), syn.period, len(syn.t)
-    f = np.asarray(run['forces'][:n], dtype=float).reshape(n, 2, 3)
-    foot = f.sum(axis=2)
-    single = (foot >= 1.0).sum(axis=1) == 1
-    stance = np.argmax(foot, axis=1)
-    valid = single & np.all(f[np.arange(n), stance] >= 10.0, axis=1)
+    from .transducer import measured_support
+    ms = measured_support(run['forces'][:n])
+    single, valid = ms['single'], ms['valid']
     err = np.full(n, np.nan)
     for k in range(n):
         i = min(int((run['t'][k] % T) / T * ns), ns - 1)

@@ -169,6 +169,26 @@ def all_loaded(forces: ArrayLike, threshold: float = LOAD_THRESHOLD) -> bool:
     return not unloaded_transducers(forces, threshold)
 
 
+def measured_support(forces: ArrayLike, contact: float = 1.0,
+                     threshold: float = LOAD_THRESHOLD) -> dict:
+    """Classify ticks by MEASURED contact from the six pad forces (n, 6), l_A..r_C.
+
+    A foot is in contact when its three pads carry ``contact`` N or more together.  Returns
+    boolean arrays ``single``, ``double``, ``none`` (n,), the ``stance`` foot index (the more
+    loaded one) and ``valid``: single support with all three pads of the stance foot at
+    ``threshold`` N or more (the condition of the transducer method, after eq. 39).
+    """
+    f = np.asarray(forces, dtype=float).reshape(-1, 2, 3)
+    foot = f.sum(axis=2)
+    on = foot >= contact
+    single = on.sum(axis=1) == 1
+    stance = np.argmax(foot, axis=1)
+    pads = f[np.arange(len(f)), stance]
+    return {'single': single, 'double': on.all(axis=1), 'none': ~on.any(axis=1),
+            'stance': stance, 'pads': pads,
+            'valid': single & np.all(pads >= threshold, axis=1)}
+
+
 def eq39_printed(dMx: ArrayLike, dMy: ArrayLike, coeffs: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Return (Delta_1, Delta_2, Delta) of eq. 39 exactly as printed (Delta_1 has a sign error).

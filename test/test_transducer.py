@@ -140,3 +140,19 @@ def test_transducer_path_recovers_a_model_perturbation(zd, anchor, betas):
         dMx, dMy = td.increments(measure(pert), f_nom, D1, D2, S, off)
         got = sens.solve(dMx, dMy)
         assert got == pytest.approx((dpsi, dtheta), abs=1e-9)
+
+
+def test_measured_support_classifies_by_the_pad_forces():
+    """One foot >= 1 N: single support on it; valid only with its three pads >= 10 N."""
+    from biped_control.transducer import measured_support
+    f = np.array([[300.0, 200.0, 100.0, 0.0, 0.0, 0.0],      # left alone, all loaded
+                  [300.0, 5.0, 100.0, 0.0, 0.0, 0.5],        # left alone (0.5 N is no contact)
+                  [100.0, 100.0, 100.0, 50.0, 0.0, 0.0],     # both
+                  [0.0, 0.0, 0.0, 0.0, 0.0, 0.9],            # neither
+                  [0.0, 0.0, 0.0, 20.0, 30.0, 40.0]])        # right alone
+    m = measured_support(f)
+    assert m['single'].tolist() == [True, True, False, False, True]
+    assert m['double'].tolist() == [False, False, True, False, False]
+    assert m['none'].tolist() == [False, False, False, True, False]
+    assert m['stance'][[0, 1, 4]].tolist() == [0, 0, 1]
+    assert m['valid'].tolist() == [True, False, False, False, True]
