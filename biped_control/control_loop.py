@@ -91,8 +91,8 @@ from .program import (default_tau_max, LoadProgram, make_servo_params,  # noqa: 
                       reflected_inertia)
 from .servo import equivalent_input, PneumaticServo, ServoParams
 from .synergy import Synergy
-from .transducer import (acceleration_sensitivities, all_loaded, measured_support,
-                         solve_increments)
+from .transducer import (acceleration_sensitivities, all_loaded, LOAD_THRESHOLD,
+                         measured_support, solve_increments)
 
 #: Compensation modes of :func:`run` ('auto': the transducer path while the anchor foot's three
 #: pads are loaded, the gyro path otherwise, as the compensator node does).
@@ -199,7 +199,7 @@ class CompensationParams:
     deviations: str = 'internal'
     gain: float = 0.3
     taylor_nominal: bool = True
-    threshold: float = 10.0     #: N, pad load below which the transducer method is off
+    threshold: float = LOAD_THRESHOLD   #: N, pad load below which the transducer method is off
 
 
 class GyroCompensation:
@@ -444,6 +444,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     threshold = gyro_c.p.threshold
     weight = bm.total_mass * -float(bm.model.opt.gravity[2])
     scale = 1.0
+    a_le = 1.0 - math.exp(-control_dt / load_estimate) if load_estimate > 0.0 else 0.0
     td = bm.params.transducers
     pushes = sorted([push] if isinstance(push, Push) else list(push or ()), key=lambda p: p.t)
     N = int(round(duration / control_dt))
@@ -471,13 +472,13 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         q, dq, forces, gyro, quat, pads, soles = past[0]    # sensor_delay old
         ref, dref = fg(t), fg(t, 1)
         anchor = fg.anchor(t)
+        ka = SIDES.index(anchor)
         t_abs = t0 + t
         i = fg.sample(t)
         sole, R = soles[anchor]
         xi, _ = gyro_c.tipping(anchor, q, dq, gyro, quat)
         path = compensation
         if compensation == 'auto':
-            ka = SIDES.index(anchor)
             path = 'transducer' if all_loaded(forces[3 * ka:3 * ka + 3], threshold) else 'gyro'
         if path == 'gyro':
             dM = gyro_c.moments(t_abs, anchor, q, dq, gyro, quat, fg, t)
@@ -488,17 +489,15 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         else:
             dM = np.zeros(_N8)
             path = 'none'
-        if load_estimate > 0.0:
+        if a_le:
             # the load estimate: the mean vertical ground force is the weight (the vertical
             # momentum is periodic), so its ratio to the model's weight scales every F_Lj
-            a_le = 1.0 - math.exp(-control_dt / load_estimate)
             scale += a_le * (float(np.sum(forces)) / weight - scale)
         K = ff.equivalent_input(t, dref, sp, scale) if feedforward else np.zeros(_N8)
         tq = np.array([servos[j].step(control_dt, ref[j] + K[j], q[j], dq[j], dM[j])
                        for j in range(_N8)])
         q, dq, forces, _, _, pads, soles = now
         sole, R = soles[anchor]
-        ka = SIDES.index(anchor)
         pos, bq = plant.base_pose()
         rec['q'][k], rec['dq'][k], rec['q_ref'][k] = q, dq, ref
         rec['torques'][k], rec['dM'][k], rec['forces'][k] = tq, dM, forces
@@ -507,7 +506,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
                                            int(syn.contact[i, 0]), pads[3 * ka:3 * ka + 3],
                                            sole, R, td.d1, td.d2)
         rec['base_pos'][k], rec['base_quat'][k] = pos, bq
-        rec['anchor'][k] = SIDES.index(anchor)
+        rec['anchor'][k] = ka
         rec['path'][k] = PATHS.index(path)
         rec['load_scale'][k] = scale
         rec['tipping'][k] = xi
@@ -528,7 +527,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     return out
 
 
-def summarize(res: dict, settle: float = 0.0, threshold: float = 10.0) -> dict:
+def summarize(res: dict, settle: float = 0.0, threshold: float = LOAD_THRESHOLD) -> dict:
     """Return the figures of one run: walking time, tracking, CoP by measured contact, heading.
 
     Ticks are classified by MEASURED contact (the transducer forces, not the program's phase):

@@ -235,16 +235,19 @@ class PlantSimulator(BipedNode):
         if self.p['publish_clock'] and (force_clock or self.tick % self.p['clock_every'] == 0):
             self._m_clock.clock = stamp
             self.pub_clock.publish(self._m_clock)
-        q_c, dq, forces, gyro, acc, quat = self.past[0] if self.n_delay else self._reading()
+        pl = self.plant
+        delayed = self.past[0] if self.n_delay else None
         # the sensors nobody listens to (no compensator, no recorder) cost nothing
         if self.pub_imu.get_subscription_count():
-            self._publish_imu(stamp, gyro, acc, quat)
+            self._publish_imu(stamp, *(delayed[3:] if delayed else pl.imu()))
         if self.pub_pose.get_subscription_count():
             self._publish_pose(stamp)
         if self.pub_forces.get_subscription_count():
             self._m_forces.header.stamp = stamp
+            forces = delayed[2] if delayed else pl.transducer_forces()
             self._m_forces.effort = array('d', forces.tolist())
             self.pub_forces.publish(self._m_forces)
+        q_c, dq = delayed[:2] if delayed else pl.joint_state()
         js = self._m_state
         js.header.stamp = stamp
         js.position = array('d', q_c.tolist())
