@@ -20,7 +20,7 @@ driven towards the ideal one beta° only through the internal synergy phi* (eq. 
 beta''(t1) that zero J after tau (eq. 24) -> the internal accelerations phi*'' = B^-1 beta''
 (eq. 26) -> the drive moments through the sensitivity matrix A (eqs. 27-28).
 
-Misprints (as printed in /work/shared/seed)
+Misprints (Vukobratović & Stepanenko, Math. Biosci. 15, 1972, as printed)
     * eq. 23: the first bracket reads ``beta_i(t2) + beta_i'(t1) tau``; by eq. 21 it must be
       ``beta_i(t1) + beta_i'(t1) tau`` (= beta_i(t2)), as eq. 24 indeed uses.
     * after eq. 24: "the nominator is always positive" refers to the DENOMINATOR
@@ -40,12 +40,18 @@ Closed-loop behaviour (derived here, not in the paper)
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+import math
 from typing import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .transducer import perturbation_directions, SAGITTAL_BETAS
+from .model import BipedModel, COORDS, SIDES
+from .program import _periodic_interp, FunctionGenerators
+from .synergy import Synergy
+from .transducer import (acceleration_sensitivities, all_loaded, LOAD_THRESHOLD,
+                         perturbation_directions, SAGITTAL_BETAS, solve_increments)
 
 
 def criterion(beta: ArrayLike, dbeta: ArrayLike, ddbeta: ArrayLike, beta_nom: ArrayLike,
@@ -191,3 +197,174 @@ class Compensator:
         d_sag, d_front = perturbation_directions(self.B, betas)
         dddbeta = self.B @ (ddpsi * d_sag + ddtheta * d_front)
         return gain * compensating_moments(self.A(t), self.B, dddbeta)
+
+
+#: Row of EXTERNAL_ANGLES with the trunk's absolute pitch (eq. 25: B[4] phi* = psi_abs).
+_TRUNK_ROW = 4
+_N8 = len(COORDS)
+
+
+def _quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """Return the rotation matrix of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = (float(v) for v in q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+@dataclass(frozen=True)
+class CompensationParams:
+    """Weights of eq. 19, the interval tau of eq. 21 and a gain on the resulting moments.
+
+    ``c0 = w^2``, ``c1 = 2 zeta w``, ``c2 = 1`` with the defaults (``w = 2 pi 0.5 Hz``,
+    ``zeta = 0.8``): the deviation decays like a second-order system of about ``w`` (derived
+    in biped_control.compensation).
+    ``deviations`` selects what enters the measured beta of eq. 25: ``'both'`` (eq. 25 as
+    written: the measured joint angles and the anchor foot's tipping xi_s, xi_f from the
+    gyroscope; eq. 30 then asks the drives for a tipping acceleration no drive has, and the
+    level gait falls within about a second, docs/equations.md), ``'tipping'`` (the programmed
+    joint angles and the measured xi: only the part of the external deviation the internal
+    coordinates do not explain) or ``'internal'`` (the
+    measured joint angles with xi = 0: then ``B^-1 d(beta'')`` is eq. 24 applied to the
+    internal errors and ``dM = A d(phi'')`` is an inertia-weighted correction of the internal
+    synergy with the support-phase inertia matrix A(t), the paper's "correction of the
+    locomotion system inertiality").
+    ``gain`` scales dM (1 = eq. 30 as derived; 0 switches the block off).  The defaults,
+    ``'internal'`` at 0.3 of eq. 30, are what the level gait walks with (docs/benchmarks.md).
+    ``taylor_nominal`` takes the ideal synergy at t2 from eqs. 21-22 too
+    (``beta°(t2) = beta°(t1) + beta°'(t1) tau``, ``beta°'(t2) = beta°'(t1) + beta°''(t1) tau``,
+    ``beta°''(t2) = beta°''(t1)``), so that dM vanishes exactly on the ideal synergy; with the
+    exact ``beta°(t2)`` the truncation of eq. 21 leaves a bias ``A B^-1 c2 (beta°''(t2) -
+    beta°''(t1)) / (c1 tau + c2)`` that reaches 190 N m at heel strike.
+    """
+
+    c0: float = (2 * math.pi * 0.5) ** 2
+    c1: float = 2 * 0.8 * (2 * math.pi * 0.5)
+    c2: float = 1.0
+    tau: float = 0.02
+    deviations: str = 'internal'
+    gain: float = 0.3
+    taylor_nominal: bool = True
+    threshold: float = LOAD_THRESHOLD   #: N, pad load below which the transducer method is off
+
+
+class GyroCompensation:
+    """The compensating block with the gyroscope: eqs. 19-30 (biped_control.compensation).
+
+    Measured external angles (eq. 25): ``beta = B_a phi*`` with ``phi* = (phi, xi_s, xi_f)``,
+    the measured joint angles ``phi`` and the anchor foot's tipping ``xi`` derived from the IMU:
+    the trunk's absolute pitch is ``B_a[4] phi*`` (it contains ``+xi_s``), so
+    ``xi_s = pitch_trunk - B_a[4, :8] phi``; the parallelogram keeps the pelvis parallel to the
+    anchor foot in the frontal plane, so ``xi_f = roll_trunk``; the rates likewise from the
+    gyro (world angular velocity ``R omega_site``).  The ideal synergy is
+    ``beta° = B_a phi°`` (``xi = 0``).  Then eq. 24 gives beta''(t1) and
+    ``dM = A(t) B_a^-1 (beta''(t1) - beta°''(t1))`` (eq. 30 as corrected in compensation.py),
+    with A(t) interpolated along the synergy.
+    """
+
+    def __init__(self, syn: Synergy, params: CompensationParams | None = None):
+        """Build one :class:`Compensator` per anchor foot."""
+        self.syn = syn
+        self.p = params if params is not None else CompensationParams()
+        self.T = syn.period
+        A = np.asarray(syn.A, dtype=float)
+        self.B = {sd: np.asarray(syn.B[k], dtype=float) for k, sd in enumerate(SIDES)}
+        self._A = A
+        self.comp = {sd: Compensator(self.p.c0, self.p.c1, self.p.c2, self.p.tau, self.A,
+                                     self.B[sd]) for sd in SIDES}
+
+    def A(self, t: float) -> np.ndarray:
+        """Return the sensitivity matrix (8 x 10, eq. 28) along the synergy at phase ``t``."""
+        return _periodic_interp(self._A, self.T, t)
+
+    def tipping(self, anchor: str, q: np.ndarray, dq: np.ndarray, gyro: np.ndarray,
+                quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return ((xi_s, xi_f), rates) of the anchor foot from the IMU and the joints."""
+        R = _quat_to_mat(quat)
+        pitch = math.atan2(R[0, 2], R[2, 2])
+        roll = math.atan2(-R[1, 2], R[2, 2])
+        w = R @ np.asarray(gyro, dtype=float)
+        row = self.B[anchor][_TRUNK_ROW, :_N8]
+        xi = np.array([pitch - row @ q, roll])
+        dxi = np.array([w[1] - row @ dq, w[0]])
+        return xi, dxi
+
+    def moments(self, t_abs: float, anchor: str, q: np.ndarray, dq: np.ndarray,
+                gyro: np.ndarray, quat: np.ndarray, fg: FunctionGenerators,
+                t_loop: float) -> np.ndarray:
+        """Return dM (8,) at loop time ``t_loop`` (program phase ``t_abs``)."""
+        p = self.p
+        B = self.B[anchor]
+        if p.deviations not in ('both', 'tipping', 'internal'):
+            raise ValueError(f"deviations must be 'both', 'tipping' or 'internal', got "
+                             f"{p.deviations!r}")
+        xi, dxi = self.tipping(anchor, q, dq, gyro, quat)
+        if p.deviations == 'internal':
+            xi, dxi = np.zeros(2), np.zeros(2)
+        ph = [fg(t_loop, nu) for nu in (0, 1, 2)]
+        if p.taylor_nominal:       # eqs. 21-22 applied to the ideal synergy as well
+            ph2 = [ph[0] + ph[1] * p.tau, ph[1] + ph[2] * p.tau, ph[2]]
+        else:
+            ph2 = [fg(t_loop + p.tau, nu) for nu in (0, 1, 2)]
+        qq, dqq = (ph[0], ph[1]) if p.deviations == 'tipping' else (q, dq)
+        beta = B @ np.concatenate([qq, xi])
+        dbeta = B[:, :_N8] @ dqq + B[:, _N8:] @ dxi
+        nom2 = [B[:, :_N8] @ v for v in ph2]
+        dM = self.comp[anchor].moments(beta, dbeta, nom2[0], nom2[1], nom2[2], t=t_abs,
+                                       ddbeta_nom_t1=B[:, :_N8] @ ph[2])
+        return p.gain * dM
+
+
+class TransducerCompensation:
+    """The pressure-feedback block of Fig. 18: eqs. 35-39, then eq. 30 (two increment types).
+
+    The moment increments ``(dM_x, dM_y)`` are the moments of the measured vertical pad forces
+    about the nominal ZMP: eq. 35 with the reference point moved to the ZMP law, whose nominal
+    moments vanish (as in :func:`biped_control.transducer.increments`), written with the
+    measured pad positions ``M_x = sum (y_k - p_y) F_k``, ``M_y = -sum (x_k - p_x) F_k``; the
+    ZMP ``p`` is placed relative to
+    the measured sole point N of the anchor foot as the synergy places it relative to
+    ``anchor_pos``; both feet's pads count, so double support is included.  Eqs. 38-39 (Delta_1
+    corrected, :func:`biped_control.transducer.solve_increments`) with the partial derivatives
+    precomputed along the synergy (:func:`acceleration_sensitivities` about the nominal ZMP)
+    give ``(dpsi'', dtheta'')``, and :meth:`Compensator.moments_from_increments` the moments
+    that cancel them (``gain = -1`` of that method, times ``params.gain``).  Valid only while
+    all three pads of the anchor foot are loaded (text after eq. 39); otherwise dM = 0.
+    """
+
+    def __init__(self, syn: Synergy, bm: BipedModel, params: CompensationParams | None = None):
+        """Precompute the 2 x 2 matrices of eq. 39 at every synergy sample."""
+        from .zmp import ZmpDynamics
+        self.syn, self.bm = syn, bm
+        self.p = params if params is not None else CompensationParams()
+        self.T = syn.period
+        zd = ZmpDynamics(bm)
+        n = len(syn.t)
+        self.coeffs = np.zeros((n, 2, 2))
+        for i in range(n):
+            side = 'lr'[int(syn.anchor[i])]
+            s = acceleration_sensitivities(zd, syn.phi[i], syn.dphi[i], side, syn.anchor_pos[i],
+                                           p=syn.zmp[i])
+            self.coeffs[i] = s.coefficients()
+        self.zmp_rel = np.asarray(syn.zmp, float) - np.asarray(syn.anchor_pos, float)
+        self.gyro = GyroCompensation(syn, self.p)      # for A(t), B and the Compensators
+
+    def increments(self, i: int, forces: np.ndarray, pads: np.ndarray, sole: np.ndarray,
+                   R: np.ndarray) -> tuple[float, float]:
+        """Return (dM_x, dM_y) [N m] about the nominal ZMP of sample ``i`` (eq. 35)."""
+        p = sole + R @ self.zmp_rel[i]
+        dx = pads[:, 0] - p[0]
+        dy = pads[:, 1] - p[1]
+        return float(dy @ forces), float(-(dx @ forces))
+
+    def moments(self, t_abs: float, i: int, anchor: str, forces: np.ndarray,
+                pads: np.ndarray, sole: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """Return dM (8,) from the six pad forces, or zeros when a pad of the anchor unloads."""
+        k = SIDES.index(anchor)
+        if not all_loaded(forces[3 * k:3 * k + 3], self.p.threshold):
+            return np.zeros(_N8)
+        dMx, dMy = self.increments(i, forces, pads, sole, R)
+        ddpsi, ddtheta = solve_increments(dMx, dMy, self.coeffs[i])
+        comp = self.gyro.comp[anchor]
+        return self.p.gain * comp.moments_from_increments(float(ddpsi), float(ddtheta),
+                                                          t=t_abs, gain=-1.0)

@@ -16,63 +16,33 @@
 
 Blocks of Fig. 18 and their code
     * function generators: ``phi_j(t)`` = :meth:`biped_control.synergy.Synergy.evaluate`, the
-      Fourier series of the synergy, periodic in T (:class:`FunctionGenerators`).  The 8
-      coordinates are internal (joint angles), so the program repeats exactly every period
-      while the biped walks on.
+      Fourier series of the synergy, periodic in T
+      (:class:`biped_control.program.FunctionGenerators`).
     * "proper signal generator": the equivalent input ``K_j(t)`` of the nominal servo loads
-      ``F_Lj(t)`` (:class:`LoadFeedforward`, :func:`biped_control.servo.equivalent_input`),
-      superimposed on ``phi_j(t)``.
+      ``F_Lj(t)`` (:class:`biped_control.program.LoadFeedforward`,
+      :func:`biped_control.servo.equivalent_input`), superimposed on ``phi_j(t)``.
     * phi_j servos: one :class:`biped_control.servo.PneumaticServo` per drive (six leg joints,
       psi, theta), position command ``u = phi_j + K_j``, compensating moment ``dM_j`` added to
-      the valve demand; gains from :meth:`ServoParams.from_bandwidth` with the drive's reflected
-      inertia (the diagonal of A of eq. 28, :func:`reflected_inertia`).
+      the valve demand; gains from :func:`biped_control.program.make_servo_params`.
     * the plant: :class:`biped_control.plant.Plant` (MuJoCo).
-    * the compensating block (optional): :class:`GyroCompensation` (eqs. 19-30 with the
-      external angles measured by the gyroscope and the joint transducers) or
-      :class:`TransducerCompensation` (eqs. 35-39 with the pad forces, then eq. 30).
+    * the compensating block (optional): :class:`biped_control.compensation.GyroCompensation`
+      (eqs. 19-30 with the gyroscope and the joint transducers) or
+      :class:`biped_control.compensation.TransducerCompensation` (eqs. 35-39 with the pad
+      forces, then eq. 30).
 
 Timing
     One control tick every ``control_dt`` (default 2 ms, a multiple of the plant's 1 ms step).
     At tick k (``t_k = k control_dt``): read the sensors, evaluate the programs at ``t0 + t_k``,
     compute ``dM``, advance each servo by ``control_dt`` (its torque at the end of the interval,
     :meth:`PneumaticServo.step`), and hold those torques over the ``control_dt / timestep``
-    physics steps (zero-order hold).  Everything is deterministic.
+    physics steps (zero-order hold).  Everything is deterministic.  This is the lock-step the
+    node graph reproduces.
 
 :func:`run` returns the recorded arrays; :func:`summarize` the figures the experiment reports
-(how long the biped walks, RMS tracking error, ZMP against the law, foot tipping).
-
-Servo gains (found with this loop on the level gait, S = 1, T0 = 0.987 s; see the defaults)
-    * The reflected inertia of a leg drive alternates between stance and swing (ankle 70 vs
-      0.008 kg m^2, knee 27 vs 0.36, hip 8.6 vs 2.1).  With ``kp = J w^2``, ``kd = 2 zeta J w``
-      for the *mean* J the swing-foot loop rings and the biped falls within 1-1.5 s; the
-      *geometric* mean of A[j, j] over the period (:func:`reflected_inertia`) keeps every loop
-      stable at 2 ms.  The default bandwidth is 6 Hz: at 5 Hz the stance ankle's stiffness
-      (0.71 kg m^2 x (2 pi 5)^2 = 700 N m/rad) barely exceeds the body's toppling stiffness
-      m g h (about 620 N m/rad) and the level gait falls within 8 s; at 6 Hz it walks 10
-      minutes (docs/bench/closed_loop.md).  The frontal drive (J = 41 kg m^2) stays soft at
-      1 Hz: the support triangle of the three pads is only about +-2 cm wide at N, so a few
-      N m of frontal torque error rolls the foot onto an edge.
-    * The loop has no delay margin: a sensor delay of 2 ms, or control at 200 Hz, makes the
-      swing ankle (the geometric-mean gain on a 0.008 kg m^2 foot, a lightly damped mode at
-      about 60 Hz behind the 30 ms pressure lag) oscillate and the biped falls within a second
-      (``sensor_delay``; docs/bench/closed_loop.md).  A node graph must therefore step the
-      plant only after the torques computed from its latest state have arrived (lock-step),
-      which is what :func:`run` does.
-
-The compensating block (docs/bench/closed_loop.md for the figures)
-    * Eqs. 19-30 as printed, with the measured foot tipping in beta (``deviations='both'``),
-      turn xi into ankle torques ``A[:, 8:] xi''`` (the ankle entry of ``A[:, 8]`` is
-      71 kg m^2) of hundreds of N m, far beyond the few N m the support triangle takes; xi has
-      no drive (eq. 27) and the moments of eq. 30 do not produce the demanded xi'': the level
-      gait falls within about a second.  The default is what the drives can realize: the
-      measured joint angles with xi = 0 (``'internal'``: an inertia-weighted PD with the
-      support-phase inertia A(t)) at 0.3 of eq. 30's moments; it walks 10 minutes and lowers
-      the RMS joint error from 0.15 to 0.10 deg, but turns the walker by 18 deg in that time
-      and survives no larger pushes; the shipped graph runs the transducer path.
-    * The transducer method (eqs. 35-39) is valid only while the three pads of the anchor are
-      loaded; on the level gait that is about 30 % of the measured single support (the lateral
-      margin of the pad triangle is small); ``'auto'`` takes it then and the gyro path
-      otherwise, as the compensator node does.
+(how long the biped walks, RMS tracking error, CoP against the ZMP law by measured contact,
+foot tipping).  What the loop measures — why the servo defaults are what they are, the delay
+margin, the compensating block's modes — is in docs/benchmarks.md and docs/bench/closed_loop.md,
+with the commands that reproduce it.
 """
 
 from __future__ import annotations
@@ -84,15 +54,13 @@ from typing import Sequence
 
 import numpy as np
 
-from .compensation import Compensator
+from .compensation import CompensationParams, GyroCompensation, TransducerCompensation
 from .model import BipedModel, COORDS, SIDES
 from .plant import Plant
-from .program import (default_tau_max, LoadProgram, make_servo_params,  # noqa: F401
-                      reflected_inertia)
-from .servo import equivalent_input, PneumaticServo, ServoParams
+from .program import FunctionGenerators, LoadFeedforward, make_servo_params
+from .servo import PneumaticServo, ServoParams
 from .synergy import Synergy
-from .transducer import (acceleration_sensitivities, all_loaded, LOAD_THRESHOLD,
-                         measured_support, solve_increments)
+from .transducer import all_loaded, LOAD_THRESHOLD, measured_support
 
 #: Compensation modes of :func:`run` ('auto': the transducer path while the anchor foot's three
 #: pads are loaded, the gyro path otherwise, as the compensator node does).
@@ -100,228 +68,6 @@ COMPENSATION_MODES = ('none', 'gyro', 'transducer', 'auto')
 #: Codes of the compensation path that acted at a tick (``run(...)['path']``).
 PATHS = ('none', 'gyro', 'transducer')
 _N8 = len(COORDS)
-#: Row of EXTERNAL_ANGLES with the trunk's absolute pitch (eq. 25: B[4] phi* = psi_abs).
-_TRUNK_ROW = 4
-
-
-def _periodic_interp(X: np.ndarray, T: float, t: float) -> np.ndarray:
-    """Return X (n, ...) sampled uniformly on [0, T) linearly interpolated at t, periodically."""
-    n = X.shape[0]
-    u = (t % T) / T * n
-    i = int(u)
-    w = u - i
-    return (1.0 - w) * X[i % n] + w * X[(i + 1) % n]
-
-
-class FunctionGenerators:
-    """The 8 function generators of Fig. 18: phi_j(t) and its derivatives, periodic in T."""
-
-    def __init__(self, syn: Synergy, t0: float = 0.0):
-        """Bind to the synergy; ``t0`` is the program phase at loop time 0."""
-        self.syn, self.t0, self.T = syn, float(t0), syn.period
-
-    def __call__(self, t: float, nu: int = 0) -> np.ndarray:
-        """Return phi(t0 + t) (or its nu-th derivative) for the 8 coordinates (COORDS)."""
-        return np.asarray(self.syn.evaluate(self.t0 + t, nu=nu), dtype=float)
-
-    def phase(self, t: float) -> float:
-        """Return the program phase in [0, T)."""
-        return (self.t0 + t) % self.T
-
-    def sample(self, t: float) -> int:
-        """Return the index of the synergy sample at or before the phase of ``t``."""
-        n = len(self.syn.t)
-        return min(int(self.phase(t) / self.T * n), n - 1)
-
-    def anchor(self, t: float) -> str:
-        """Return the programmed anchor foot ('l' or 'r') at ``t``."""
-        return 'lr'[int(self.syn.anchor[self.sample(t)])]
-
-
-class LoadFeedforward:
-    """The signal generator of Fig. 18: F_Lj(t) -> K_j(t) (servo.equivalent_input).
-
-    The loads and their rates come from :class:`biped_control.program.LoadProgram` (linear,
-    periodic), as in the load_feedforward node.
-    """
-
-    def __init__(self, syn: Synergy, t0: float = 0.0):
-        """Bind to the synergy's load program."""
-        self.syn, self.t0, self.T = syn, float(t0), syn.period
-        self.program = LoadProgram(syn)
-
-    def loads(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Return (F_L, F_L') [N m, N m/s] at loop time ``t`` (COORDS)."""
-        return self.program.at(self.t0 + t)
-
-    def equivalent_input(self, t: float, dphi_ref: np.ndarray,
-                         params: Sequence[ServoParams], scale: float = 1.0) -> np.ndarray:
-        """Return K_j(t) [rad] of the 8 drives: ``(F_L + tau_a F_L' + kd phi_j') / kp``.
-
-        ``scale`` multiplies the loads (the load estimate of :func:`run`).
-        """
-        F, dF = self.loads(t)
-        F, dF = scale * F, scale * dF
-        return np.array([float(equivalent_input(F[j], dF[j], 0.0, dphi_ref[j], params[j])[0])
-                         for j in range(_N8)])
-
-
-@dataclass(frozen=True)
-class CompensationParams:
-    """Weights of eq. 19, the interval tau of eq. 21 and a gain on the resulting moments.
-
-    ``c0 = w^2``, ``c1 = 2 zeta w``, ``c2 = 1`` with the defaults (``w = 2 pi 0.5 Hz``,
-    ``zeta = 0.8``): the deviation decays like a second-order system of about ``w`` (derived
-    in biped_control.compensation).
-    ``deviations`` selects what enters the measured beta of eq. 25: ``'both'`` (eq. 25 as
-    written: the measured joint angles and the anchor foot's tipping xi_s, xi_f from the
-    gyroscope; eq. 30 then asks the drives for a tipping acceleration no drive has, and the
-    level gait falls within about a second, docs/equations.md), ``'tipping'`` (the programmed
-    joint angles and the measured xi: only the part of the external deviation the internal
-    coordinates do not explain) or ``'internal'`` (the
-    measured joint angles with xi = 0: then ``B^-1 d(beta'')`` is eq. 24 applied to the
-    internal errors and ``dM = A d(phi'')`` is an inertia-weighted correction of the internal
-    synergy with the support-phase inertia matrix A(t), the paper's "correction of the
-    locomotion system inertiality").
-    ``gain`` scales dM (1 = eq. 30 as derived; 0 switches the block off).  The defaults,
-    ``'internal'`` at 0.3 of eq. 30, are what the level gait walks with (docs/benchmarks.md).
-    ``taylor_nominal`` takes the ideal synergy at t2 from eqs. 21-22 too
-    (``beta°(t2) = beta°(t1) + beta°'(t1) tau``, ``beta°'(t2) = beta°'(t1) + beta°''(t1) tau``,
-    ``beta°''(t2) = beta°''(t1)``), so that dM vanishes exactly on the ideal synergy; with the
-    exact ``beta°(t2)`` the truncation of eq. 21 leaves a bias ``A B^-1 c2 (beta°''(t2) -
-    beta°''(t1)) / (c1 tau + c2)`` that reaches 190 N m at heel strike.
-    """
-
-    c0: float = (2 * math.pi * 0.5) ** 2
-    c1: float = 2 * 0.8 * (2 * math.pi * 0.5)
-    c2: float = 1.0
-    tau: float = 0.02
-    deviations: str = 'internal'
-    gain: float = 0.3
-    taylor_nominal: bool = True
-    threshold: float = LOAD_THRESHOLD   #: N, pad load below which the transducer method is off
-
-
-class GyroCompensation:
-    """The compensating block with the gyroscope: eqs. 19-30 (biped_control.compensation).
-
-    Measured external angles (eq. 25): ``beta = B_a phi*`` with ``phi* = (phi, xi_s, xi_f)``,
-    the measured joint angles ``phi`` and the anchor foot's tipping ``xi`` derived from the IMU:
-    the trunk's absolute pitch is ``B_a[4] phi*`` (it contains ``+xi_s``), so
-    ``xi_s = pitch_trunk - B_a[4, :8] phi``; the parallelogram keeps the pelvis parallel to the
-    anchor foot in the frontal plane, so ``xi_f = roll_trunk``; the rates likewise from the
-    gyro (world angular velocity ``R omega_site``).  The ideal synergy is
-    ``beta° = B_a phi°`` (``xi = 0``).  Then eq. 24 gives beta''(t1) and
-    ``dM = A(t) B_a^-1 (beta''(t1) - beta°''(t1))`` (eq. 30 as corrected in compensation.py),
-    with A(t) interpolated along the synergy.
-    """
-
-    def __init__(self, syn: Synergy, params: CompensationParams | None = None):
-        """Build one :class:`Compensator` per anchor foot."""
-        self.syn = syn
-        self.p = params if params is not None else CompensationParams()
-        self.T = syn.period
-        A = np.asarray(syn.A, dtype=float)
-        self.B = {sd: np.asarray(syn.B[k], dtype=float) for k, sd in enumerate(SIDES)}
-        self._A = A
-        self.comp = {sd: Compensator(self.p.c0, self.p.c1, self.p.c2, self.p.tau, self.A,
-                                     self.B[sd]) for sd in SIDES}
-
-    def A(self, t: float) -> np.ndarray:
-        """Return the sensitivity matrix (8 x 10, eq. 28) along the synergy at phase ``t``."""
-        return _periodic_interp(self._A, self.T, t)
-
-    def tipping(self, anchor: str, q: np.ndarray, dq: np.ndarray, gyro: np.ndarray,
-                quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return ((xi_s, xi_f), rates) of the anchor foot from the IMU and the joints."""
-        R = _quat_to_mat(quat)
-        pitch = math.atan2(R[0, 2], R[2, 2])
-        roll = math.atan2(-R[1, 2], R[2, 2])
-        w = R @ np.asarray(gyro, dtype=float)
-        row = self.B[anchor][_TRUNK_ROW, :_N8]
-        xi = np.array([pitch - row @ q, roll])
-        dxi = np.array([w[1] - row @ dq, w[0]])
-        return xi, dxi
-
-    def moments(self, t_abs: float, anchor: str, q: np.ndarray, dq: np.ndarray,
-                gyro: np.ndarray, quat: np.ndarray, fg: FunctionGenerators,
-                t_loop: float) -> np.ndarray:
-        """Return dM (8,) at loop time ``t_loop`` (program phase ``t_abs``)."""
-        p = self.p
-        B = self.B[anchor]
-        if p.deviations not in ('both', 'tipping', 'internal'):
-            raise ValueError(f"deviations must be 'both', 'tipping' or 'internal', got "
-                             f"{p.deviations!r}")
-        xi, dxi = self.tipping(anchor, q, dq, gyro, quat)
-        if p.deviations == 'internal':
-            xi, dxi = np.zeros(2), np.zeros(2)
-        ph = [fg(t_loop, nu) for nu in (0, 1, 2)]
-        if p.taylor_nominal:       # eqs. 21-22 applied to the ideal synergy as well
-            ph2 = [ph[0] + ph[1] * p.tau, ph[1] + ph[2] * p.tau, ph[2]]
-        else:
-            ph2 = [fg(t_loop + p.tau, nu) for nu in (0, 1, 2)]
-        qq, dqq = (ph[0], ph[1]) if p.deviations == 'tipping' else (q, dq)
-        beta = B @ np.concatenate([qq, xi])
-        dbeta = B[:, :_N8] @ dqq + B[:, _N8:] @ dxi
-        nom2 = [B[:, :_N8] @ v for v in ph2]
-        dM = self.comp[anchor].moments(beta, dbeta, nom2[0], nom2[1], nom2[2], t=t_abs,
-                                       ddbeta_nom_t1=B[:, :_N8] @ ph[2])
-        return p.gain * dM
-
-
-class TransducerCompensation:
-    """The pressure-feedback block of Fig. 18: eqs. 35-39, then eq. 30 (two increment types).
-
-    The moment increments ``(dM_x, dM_y)`` are the moments of the measured vertical pad forces
-    about the nominal ZMP: eq. 35 with the reference point moved to the ZMP law, whose nominal
-    moments vanish (as in :func:`biped_control.transducer.increments`), written with the
-    measured pad positions ``M_x = sum (y_k - p_y) F_k``, ``M_y = -sum (x_k - p_x) F_k``; the
-    ZMP ``p`` is placed relative to
-    the measured sole point N of the anchor foot as the synergy places it relative to
-    ``anchor_pos``; both feet's pads count, so double support is included.  Eqs. 38-39 (Delta_1
-    corrected, :func:`biped_control.transducer.solve_increments`) with the partial derivatives
-    precomputed along the synergy (:func:`acceleration_sensitivities` about the nominal ZMP)
-    give ``(dpsi'', dtheta'')``, and :meth:`Compensator.moments_from_increments` the moments
-    that cancel them (``gain = -1`` of that method, times ``params.gain``).  Valid only while
-    all three pads of the anchor foot are loaded (text after eq. 39); otherwise dM = 0.
-    """
-
-    def __init__(self, syn: Synergy, bm: BipedModel, params: CompensationParams | None = None):
-        """Precompute the 2 x 2 matrices of eq. 39 at every synergy sample."""
-        from .zmp import ZmpDynamics
-        self.syn, self.bm = syn, bm
-        self.p = params if params is not None else CompensationParams()
-        self.T = syn.period
-        zd = ZmpDynamics(bm)
-        n = len(syn.t)
-        self.coeffs = np.zeros((n, 2, 2))
-        for i in range(n):
-            side = 'lr'[int(syn.anchor[i])]
-            s = acceleration_sensitivities(zd, syn.phi[i], syn.dphi[i], side, syn.anchor_pos[i],
-                                           p=syn.zmp[i])
-            self.coeffs[i] = s.coefficients()
-        self.zmp_rel = np.asarray(syn.zmp, float) - np.asarray(syn.anchor_pos, float)
-        self.gyro = GyroCompensation(syn, self.p)      # for A(t), B and the Compensators
-
-    def increments(self, i: int, forces: np.ndarray, pads: np.ndarray, sole: np.ndarray,
-                   R: np.ndarray) -> tuple[float, float]:
-        """Return (dM_x, dM_y) [N m] about the nominal ZMP of sample ``i`` (eq. 35)."""
-        p = sole + R @ self.zmp_rel[i]
-        dx = pads[:, 0] - p[0]
-        dy = pads[:, 1] - p[1]
-        return float(dy @ forces), float(-(dx @ forces))
-
-    def moments(self, t_abs: float, i: int, anchor: str, forces: np.ndarray,
-                pads: np.ndarray, sole: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """Return dM (8,) from the six pad forces, or zeros when a pad of the anchor unloads."""
-        k = SIDES.index(anchor)
-        if not all_loaded(forces[3 * k:3 * k + 3], self.p.threshold):
-            return np.zeros(_N8)
-        dMx, dMy = self.increments(i, forces, pads, sole, R)
-        ddpsi, ddtheta = solve_increments(dMx, dMy, self.coeffs[i])
-        comp = self.gyro.comp[anchor]
-        return self.p.gain * comp.moments_from_increments(float(ddpsi), float(ddtheta),
-                                                          t=t_abs, gain=-1.0)
 
 
 def _read_sensors(plant: Plant) -> tuple:
@@ -353,14 +99,6 @@ def _footprint_law(law_rel: np.ndarray, code: int, pads: np.ndarray, sole: np.nd
     else:
         base = np.array([sole[0], sole[1], 0.5 * (pads[1, 2] + pads[2, 2])])
     return base + law_rel[0] * ex + law_rel[1] * ey + np.array([0.0, 0.0, law_rel[2]])
-
-
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """Return the rotation matrix of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = (float(v) for v in q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from typing import Sequence
 import numpy as np
 
 from .model import COORDS
-from .servo import ServoParams
+from .servo import equivalent_input, ServoParams
 from .synergy import Synergy
 
 _N8 = len(COORDS)
@@ -130,7 +130,7 @@ def reflected_inertia(syn: Synergy, how: str = 'mean') -> np.ndarray:
     ``A[j, j](t)`` is computed with the anchor foot fixed, so a leg joint alternates between its
     stance value (the whole biped turning about it: 65 kg m^2 at the ankle) and its swing value
     (the distal segments only: 0.008 kg m^2 at the ankle).  ``how``: 'mean' over the period
-    (the default of the brief), 'min' (the swing value), 'max' (the stance value) or
+    (the default), 'min' (the swing value), 'max' (the stance value) or
     'geometric' (the geometric mean).
     """
     d = np.diagonal(np.asarray(syn.A)[:, :, :_N8], axis1=1, axis2=2)
@@ -187,3 +187,65 @@ def drive_servo_params(syn: Synergy, bandwidth_hz: float = 6.0,
                            inertia)
     return ServoParams(kp=np.array([p.kp for p in ps]), kd=np.array([p.kd for p in ps]),
                        tau_a=tau_a, tau_max=np.array([p.tau_max for p in ps]))
+
+
+def _periodic_interp(X: np.ndarray, T: float, t: float) -> np.ndarray:
+    """Return X (n, ...) sampled uniformly on [0, T) linearly interpolated at t, periodically."""
+    n = X.shape[0]
+    u = (t % T) / T * n
+    i = int(u)
+    w = u - i
+    return (1.0 - w) * X[i % n] + w * X[(i + 1) % n]
+
+
+class FunctionGenerators:
+    """The 8 function generators of Fig. 18: phi_j(t) and its derivatives, periodic in T."""
+
+    def __init__(self, syn: Synergy, t0: float = 0.0):
+        """Bind to the synergy; ``t0`` is the program phase at loop time 0."""
+        self.syn, self.t0, self.T = syn, float(t0), syn.period
+
+    def __call__(self, t: float, nu: int = 0) -> np.ndarray:
+        """Return phi(t0 + t) (or its nu-th derivative) for the 8 coordinates (COORDS)."""
+        return np.asarray(self.syn.evaluate(self.t0 + t, nu=nu), dtype=float)
+
+    def phase(self, t: float) -> float:
+        """Return the program phase in [0, T)."""
+        return (self.t0 + t) % self.T
+
+    def sample(self, t: float) -> int:
+        """Return the index of the synergy sample at or before the phase of ``t``."""
+        n = len(self.syn.t)
+        return min(int(self.phase(t) / self.T * n), n - 1)
+
+    def anchor(self, t: float) -> str:
+        """Return the programmed anchor foot ('l' or 'r') at ``t``."""
+        return 'lr'[int(self.syn.anchor[self.sample(t)])]
+
+
+class LoadFeedforward:
+    """The signal generator of Fig. 18: F_Lj(t) -> K_j(t) (servo.equivalent_input).
+
+    The loads and their rates come from :class:`biped_control.program.LoadProgram` (linear,
+    periodic), as in the load_feedforward node.
+    """
+
+    def __init__(self, syn: Synergy, t0: float = 0.0):
+        """Bind to the synergy's load program."""
+        self.syn, self.t0, self.T = syn, float(t0), syn.period
+        self.program = LoadProgram(syn)
+
+    def loads(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return (F_L, F_L') [N m, N m/s] at loop time ``t`` (COORDS)."""
+        return self.program.at(self.t0 + t)
+
+    def equivalent_input(self, t: float, dphi_ref: np.ndarray,
+                         params: Sequence[ServoParams], scale: float = 1.0) -> np.ndarray:
+        """Return K_j(t) [rad] of the 8 drives: ``(F_L + tau_a F_L' + kd phi_j') / kp``.
+
+        ``scale`` multiplies the loads (the load estimate of :func:`run`).
+        """
+        F, dF = self.loads(t)
+        F, dF = scale * F, scale * dF
+        return np.array([float(equivalent_input(F[j], dF[j], 0.0, dphi_ref[j], params[j])[0])
+                         for j in range(_N8)])

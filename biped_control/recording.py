@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .stamps import stamp_seconds
+
 #: The topics a run records, with their ROS 2 message types.  Not joint_commands: the torques
 #: applied over a tick are the effort of the next joint_states, and recording the 8 commands
 #: would cost the recorder 8 callbacks per tick.
@@ -161,7 +163,7 @@ def read_run(path: Path) -> dict:
             msg = typestore.deserialize_cdr(raw, conn.msgtype)
             topic = conn.topic.lstrip('/')
             if topic == 'joint_states':
-                out['t'].append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                out['t'].append(stamp_seconds(msg.header.stamp))
                 out['q'].append(np.array(msg.position))
                 out['dq'].append(np.array(msg.velocity))
                 out['tau'].append(np.array(msg.effort))
@@ -170,7 +172,7 @@ def read_run(path: Path) -> dict:
                 out['tf'].append(stamp)
             elif topic == 'compensation':
                 out['compensation'].append(np.array(msg.effort))
-                out['tc'].append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+                out['tc'].append(stamp_seconds(msg.header.stamp))
             elif topic == 'base_pose':
                 p, o = msg.pose.position, msg.pose.orientation
                 out['base'].append(np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z]))

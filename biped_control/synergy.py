@@ -31,7 +31,7 @@ It is driven to zero by the paper's scheme: the gradient method (eq. 5, with gra
 far from the solution and, once J < J*, the local Newton method (eqs. 8, 9 with phi = A^-1 q of
 eqs. 17-18).  The sensitivities dY^T/dY^0 come from finite differences of the half-step map.
 
-Misprints in the printed eqs. 1-18 (as in /work/shared/seed)
+Misprints in the printed eqs. 1-18 (Math. Biosci. 15, 1972)
     * eq. 14: the state vector is printed {theta, psi, theta, psi}; the last two entries are the
       rates theta', psi'.  Eq. 1 orders Y as (psi, theta, psi', theta'); eqs. 14-18 use
       (theta, psi, theta', psi'), which we follow.

@@ -50,7 +50,7 @@ Sign convention (the same as the paper)
     with the transducers (``s (F_Bz - F_Cz) = M_x`` with B at +y; ``d1 F_Az - d2 (F_Bz + F_Cz) =
     M_y`` with A behind N).  The ZMP condition is ``M_x = M_y = 0`` in both conventions.
 
-Misprints in the paper (as printed in /work/shared/seed)
+Misprints in the paper (Math. Biosci. 15, 1972, as printed)
     * eqs. 12-13: the factors written ``theta``, ``psi`` and ``beta`` in front of the brackets and
       of the ``J`` terms must be the accelerations (theta'', psi'', beta''): the equations are
       affine in the accelerations (eq. 1, ``Q Y' + Q1 = 0``); the same lost dots appear inside

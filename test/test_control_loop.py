@@ -17,6 +17,7 @@
 import numpy as np
 import pytest
 
+from biped_control import compensation, program
 from biped_control import control_loop as cl
 from biped_control.model import BipedModel, COORDS
 from biped_control.plant import Plant
@@ -49,7 +50,7 @@ def test_reset_matches_the_synergy_in_single_support(bm, syn):
 
 def test_function_generators_and_feedforward_are_periodic(syn):
     """phi_j(t) and F_Lj(t) repeat with T; K_j is servo.equivalent_input of the loads."""
-    fg, ff = cl.FunctionGenerators(syn), cl.LoadFeedforward(syn)
+    fg, ff = program.FunctionGenerators(syn), program.LoadFeedforward(syn)
     T = syn.period
     for t in (0.013, 0.4, 0.77):
         np.testing.assert_allclose(fg(t + 3 * T), fg(t), atol=1e-9)
@@ -66,7 +67,7 @@ def test_function_generators_and_feedforward_are_periodic(syn):
 def test_servo_params_defaults(syn):
     """Geometric-mean inertia for every drive, the frontal drive at its own bandwidth."""
     sp = cl.make_servo_params(syn, 5.0, 1.0)
-    J = cl.reflected_inertia(syn, 'geometric')
+    J = program.reflected_inertia(syn, 'geometric')
     w5, w1 = 2 * np.pi * 5.0, 2 * np.pi * 1.0
     k = COORDS.index('frontal')
     assert abs(sp[0].kp - J[0] * w5 ** 2) < 1e-9 * sp[0].kp
@@ -74,7 +75,7 @@ def test_servo_params_defaults(syn):
     peak = np.max(np.abs(syn.loads), axis=0)
     assert all(p.tau_max >= 1.25 * pk - 1e-9 for p, pk in zip(sp, peak))
     d = np.diagonal(syn.A[:, :, :8], axis1=1, axis2=2)
-    assert cl.reflected_inertia(syn, 'min')[0] == d[:, 0].min()
+    assert program.reflected_inertia(syn, 'min')[0] == d[:, 0].min()
 
 
 def test_feedforward_tracks_better_at_the_same_gain(bm, syn):
@@ -108,8 +109,8 @@ def test_loop_is_deterministic(bm, syn):
 
 def test_gyro_compensation_vanishes_on_the_synergy_and_restores(syn):
     """The moments vanish on the ideal synergy (eqs. 21-24) and oppose internal errors."""
-    fg = cl.FunctionGenerators(syn)
-    g = cl.GyroCompensation(syn)
+    fg = program.FunctionGenerators(syn)
+    g = compensation.GyroCompensation(syn)
     t = 0.3
     q, dq = fg(t), fg(t, 1)
     level = np.array([1.0, 0.0, 0.0, 0.0])
@@ -123,7 +124,8 @@ def test_gyro_compensation_vanishes_on_the_synergy_and_restores(syn):
     dM = g.moments(t, 'l', q, dq, gyro, quat, fg, t)
     assert np.abs(dM).max() < 1e-9
     rng = np.random.default_rng(3)
-    internal = cl.GyroCompensation(syn, cl.CompensationParams(deviations='internal'))
+    internal = compensation.GyroCompensation(
+        syn, compensation.CompensationParams(deviations='internal'))
     for _ in range(5):
         e = rng.normal(0.0, 0.01, 8)
         dM = internal.moments(t, 'l', q + e, dq, gyro, level, fg, t)
@@ -132,7 +134,7 @@ def test_gyro_compensation_vanishes_on_the_synergy_and_restores(syn):
 
 def test_transducer_increments_and_validity(bm, syn):
     """Eq. 35 about the nominal ZMP: CoP ahead of it gives M_y < 0; off when a pad unloads."""
-    tc = cl.TransducerCompensation(syn, bm)
+    tc = compensation.TransducerCompensation(syn, bm)
     i = int(0.3 / syn.period * len(syn.t))                # single support on the left foot
     sole = np.array(syn.anchor_pos[i])
     p = syn.zmp[i]

@@ -43,7 +43,8 @@ from biped_control.nodes.function_generator import FunctionGenerator
 from biped_control.nodes.joint_servo import JointServo, WINDOWS
 from biped_control.nodes.load_feedforward import LoadFeedforward
 from biped_control.nodes.plant_simulator import MAX_PENDING_PUSHES, PlantSimulator
-from biped_control.nodes.transducer_feedback import FEEDBACK_FIELDS, TransducerFeedback
+from biped_control.nodes.programs import FEEDBACK_FIELDS
+from biped_control.nodes.transducer_feedback import TransducerFeedback
 from biped_control.synergy import Synergy
 
 pytestmark = pytest.mark.ros
@@ -251,7 +252,7 @@ def test_servo_program_feedforward_and_compensation_floods(servo_kit, synergy_fi
     assert counted == sent
     for k in range(3 * STORE_MAX):                           # a flood of near-future dMs
         sv.on_compensation(_stamp(copy.deepcopy(good_dm), ns=(k + 10) * PERIOD_NS))
-    assert len(sv.dM_at) <= STORE_MAX
+    assert len(sv.join.tables['dM']) <= STORE_MAX
     sv.on_compensation(good_dm)
     ref.on_state(_state(syn, 5 * PERIOD_NS))
     ref.on_compensation(good_dm)
@@ -318,7 +319,7 @@ def test_program_publishers_refuse_bad_clock_and_gait_commands(rclpy_context, sy
 
 
 def _switch(node, msg):
-    from biped_control.nodes.function_generator import switch_to
+    from biped_control.nodes.programs import switch_to
     switch_to(node, msg)
 
 
@@ -344,7 +345,7 @@ def test_transducer_block_floods(rclpy_context, synergy_file):
     assert counted == sent
     for k in range(3 * STORE_MAX):
         tf.on_forces(_forces((k + 10) * PERIOD_NS))
-    assert len(tf.forces_at) <= STORE_MAX
+    assert len(tf.join.tables['forces']) <= STORE_MAX
     state = _state(syn, 2 * PERIOD_NS)
     bad = list(_bad_vectors(state, ('position', 'velocity')))
     bad += [('late', _state(syn, 0))] + list(_bad_stamps(state, 0))
@@ -412,7 +413,7 @@ def test_compensator_floods(rclpy_context, synergy_file):
     assert counted == sent
     for k in range(3 * STORE_MAX):
         cn.on_imu(_imu((k + 10) * PERIOD_NS))
-    assert all(len(t) <= STORE_MAX for t in cn.by_tick.values())
+    assert all(len(t) <= STORE_MAX for t in cn.join.tables.values())
     for n in (cn, ref):
         n.on_imu(imu)
         n.on_feedback(fb)

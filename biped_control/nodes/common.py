@@ -21,7 +21,9 @@ import sys
 import threading
 from typing import Any, Callable, Sequence
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
@@ -31,6 +33,10 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
+from sensor_msgs.msg import JointState
+
+from ..model import COORDS
+from ..stamps import split_ns, stamp_ns, stamp_seconds, valid_stamp_ns  # noqa: F401
 
 #: The control path (commands, states, feedback): reliable, so that lock-step loses nothing.
 #: Lock-step keeps at most a tick in flight on it; the depth of 100 (0.2 s at 500 Hz) is for
@@ -48,21 +54,10 @@ QOS_PROGRAM = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def stamp_ns(stamp) -> int:
-    """Return a builtin_interfaces/Time (a header stamp) in integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def valid_stamp_ns(stamp) -> int | None:
-    """Return a header stamp in ns, or None when it is before 0 or has nanosec >= 1e9.
-
-    Every stamp the graph makes is a tick of the plant's sim time (>= 0); a negative one
-    would overflow the bag's uint64 time and order before every tick.
-    """
-    sec, nsec = int(stamp.sec), int(stamp.nanosec)
-    if sec < 0 or not 0 <= nsec < 1_000_000_000:
-        return None
-    return sec * 1_000_000_000 + nsec
+def stamp_msg(ns: int) -> Time:
+    """Return the builtin_interfaces Time of ``ns`` >= 0 nanoseconds (a header stamp)."""
+    sec, nanosec = split_ns(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 #: Largest plausible magnitude of a joint angle [rad], rate [rad/s], generic value (a torque,
@@ -97,6 +92,66 @@ def file_by_stamp(store: dict, ns: int, value, newest_ns: int | None) -> bool:
     while len(store) > STORE_MAX:
         del store[min(store)]
     return True
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return bool(np.array_equal(a, b))
+
+
+class TickJoin:
+    """Lock-step's join: the stamped inputs of each tick, and the tick that waits for them.
+
+    A node that answers tick k only with the inputs stamped k (the servo's dM, the transducer
+    block's pad forces, the compensator's state, IMU and feedback) files each input under its
+    stamp (:meth:`file`), parks a tick whose inputs are not all in (:meth:`wait`), and takes
+    them when they are (:meth:`take`).  A second, different value for a stamp counts in
+    ``counters[conflict_counter]`` (the first is kept); one more than STORE_HORIZON_NS ahead
+    of the node's newest tick in ``counters['dropped_future']``; every table is bounded
+    (:func:`file_by_stamp`).
+    """
+
+    def __init__(self, node, kinds: Sequence[str], conflict_counter: str):
+        """Join the inputs ``kinds`` for ``node`` (which has a ``counters`` dict)."""
+        self.node, self.counter = node, conflict_counter
+        self.tables = {k: {} for k in kinds}
+        self.waiting = {}                 # the one tick waiting for its inputs: {ns: message}
+
+    def file(self, kind: str, ns: int, value, newest_ns: int | None) -> bool:
+        """File ``value`` of ``kind`` under tick ``ns``; return whether it is new and kept."""
+        table = self.tables[kind]
+        if ns in table:
+            if not _same(table[ns], value):
+                self.node.counters[self.counter] += 1
+            return False
+        if not file_by_stamp(table, ns, value, newest_ns):
+            self.node.counters['dropped_future'] += 1
+            return False
+        return True
+
+    def has(self, ns: int, kinds: Sequence[str]) -> bool:
+        """Return whether every input of ``kinds`` is in for tick ``ns``."""
+        return all(ns in self.tables[k] for k in kinds)
+
+    def wait(self, ns: int, msg) -> None:
+        """Park tick ``ns`` (its message) until its inputs are in; it replaces any other."""
+        self.waiting = {ns: msg}
+
+    def waiting_for(self, ns: int):
+        """Return (and forget) the message of tick ``ns`` if it waits, else None."""
+        return self.waiting.pop(ns, None)
+
+    def take(self, ns: int, kinds: Sequence[str], keep: bool = False) -> list:
+        """Return the inputs ``kinds`` of tick ``ns`` and drop the older ticks.
+
+        ``keep``: tick ``ns`` itself stays filed (a repeated tick gets the same inputs).
+        """
+        out = [self.tables[k][ns] for k in kinds]
+        for table in self.tables.values():
+            for k in [k for k in table if k < ns or (k == ns and not keep)]:
+                del table[k]
+        return out
 
 
 class TickSequence:
@@ -466,3 +521,31 @@ def _exit_watchdog() -> None:
 
 #: Set when run_node has left its spin (the watchdog then has nothing to do).
 _finished = threading.Event()
+
+
+def check_joint_states(msg: JointState) -> tuple[np.ndarray, np.ndarray] | str:
+    """Return (q, dq) in COORDS order from a joint state, or why it is rejected."""
+    names = list(msg.name)
+    if len(names) != len(COORDS) or set(names) != set(COORDS):
+        unknown = sorted(set(names) - set(COORDS))[:3]
+        return f'joint_states: names must be COORDS (unknown {unknown}, got {len(names)})'
+    if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+        return 'joint_states: names, positions and velocities do not match'
+    if valid_stamp_ns(msg.header.stamp) is None:
+        return 'joint_states: stamp before 0 or nanosec >= 1e9'
+    idx = [names.index(c) for c in COORDS]
+    q = np.asarray(msg.position, float)[idx]
+    dq = np.asarray(msg.velocity, float)[idx]
+    if not (np.all(np.abs(q) <= POSITION_LIMIT) and np.all(np.abs(dq) <= RATE_LIMIT)):
+        return 'joint_states: NaN, inf or implausible angles or rates'
+    return q, dq
+
+
+def count_sequence(node, ticks: TickSequence, ns: int) -> str:
+    """Classify tick ``ns`` with ``ticks``; count late, early and resynchronised ticks."""
+    kind = ticks.check(ns)
+    if kind in ('late', 'early'):
+        node.counters[f'{kind}_states'] += 1
+    node.counters['resyncs'] = ticks.resyncs
+    node.newest_ns = ticks.newest
+    return kind

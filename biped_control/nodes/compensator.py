@@ -31,7 +31,7 @@ reference loop's classes (biped_control.control_loop):
 
 A ``gait_command`` (geometry_msgs/Vector3Stamped: S, T) switches A(t), B and the ideal
 synergy to another of ``synergy_library`` at the step boundary where the function generators
-switch, by the larger share of the blend (function_generator.dominant).
+switch, by the larger share of the blend (programs.dominant).
 
 ``enabled = false`` publishes zeros.  Without an IMU reading (gyro path) or a transducer
 reading (transducer path) the node publishes zeros and counts the tick (``imu_missing``,
@@ -57,12 +57,13 @@ from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from sensor_msgs.msg import Imu, JointState
 
-from ..control_loop import CompensationParams, FunctionGenerators, GyroCompensation
+from ..compensation import CompensationParams, GyroCompensation
+from ..program import FunctionGenerators
 from ..model import COORDS
-from .common import (BipedNode, file_by_stamp, load_synergy, ParameterSpec, QOS_CONTROL,
-                     RATE_LIMIT, run_node, stamp_ns, TickSequence, valid_stamp_ns, VALUE_LIMIT)
-from .function_generator import dominant, make_schedule, switch_to
-from .transducer_feedback import check_joint_states, count_sequence, FEEDBACK_FIELDS
+from .common import (BipedNode, check_joint_states, count_sequence, load_synergy,
+                     ParameterSpec, QOS_CONTROL, RATE_LIMIT, run_node, stamp_ns, stamp_seconds,
+                     TickJoin, TickSequence, valid_stamp_ns, VALUE_LIMIT)
+from .programs import dominant, FEEDBACK_FIELDS, make_schedule, switch_to
 
 _DEFAULT = CompensationParams()
 MODES = ('gyro', 'transducer', 'auto')
@@ -119,7 +120,7 @@ class CompensatorNode(BipedNode):
         self.switch_time = None
         self.imu = None            # (gyro (3,), quaternion w x y z (4,))
         self.feedback = None       # the seven FEEDBACK_FIELDS values
-        self.by_tick = {'state': {}, 'imu': {}, 'feedback': {}}   # sync: stamp ns -> input
+        self.join = TickJoin(self, ('state', 'imu', 'feedback'), 'conflicting_inputs')  # sync
         self.ticks = 0
         self.sequence = TickSequence()
         self.newest_ns = None      # the newest tick (gait commands stamped before it: late)
@@ -178,17 +179,8 @@ class CompensatorNode(BipedNode):
         ns = stamp_ns(msg.header.stamp)
         if self.newest_ns is not None and ns < self.newest_ns and kind != 'state':
             return                                      # a tick already computed
-        table = self.by_tick[kind]
-        if ns in table:
-            same = all(np.array_equal(a, b) for a, b in zip(table[ns], value)) \
-                if isinstance(value, tuple) else np.array_equal(table[ns], value)
-            if not same:
-                self.counters['conflicting_inputs'] += 1      # keep the first
-            return
-        if not file_by_stamp(table, ns, value, self.newest_ns):
-            self.counters['dropped_future'] += 1
-            return
-        self._try(ns)
+        if self.join.file(kind, ns, value, self.newest_ns):
+            self._try(ns)
 
     def _needs(self) -> tuple:
         if not self.p['enabled']:
@@ -198,17 +190,13 @@ class CompensatorNode(BipedNode):
 
     def _try(self, ns: int) -> None:
         """Compute and publish tick ``ns`` once its state and the inputs of the mode are in."""
-        ticks = self.by_tick
-        if ns not in ticks['state'] or any(ns not in ticks[k] for k in self._needs()):
+        kinds = ('state',) + self._needs()
+        if not self.join.has(ns, kinds):
             return
-        if 'imu' in self._needs():
-            self.imu = ticks['imu'][ns]
-        if 'feedback' in self._needs():
-            self.feedback = ticks['feedback'][ns]
-        q, dq, stamp = ticks['state'][ns]
-        for table in ticks.values():                 # older ticks are done (or abandoned)
-            for k in [k for k in table if k <= ns]:
-                del table[k]
+        inputs = dict(zip(kinds, self.join.take(ns, kinds)))  # older ticks: done or abandoned
+        self.imu = inputs.get('imu', self.imu)
+        self.feedback = inputs.get('feedback', self.feedback)
+        q, dq, stamp = inputs['state']
         self._publish(q, dq, stamp)
 
     def choose_path(self) -> str:
@@ -260,7 +248,7 @@ class CompensatorNode(BipedNode):
     def _publish(self, q: np.ndarray, dq: np.ndarray, stamp) -> None:
         """Compute dM for the tick at ``stamp`` with the current inputs; publish it."""
         path = self.choose_path()
-        dM = self.compute(stamp.sec + stamp.nanosec * 1e-9, q, dq, path)
+        dM = self.compute(stamp_seconds(stamp), q, dq, path)
         if not np.all(np.isfinite(dM)):
             self.reject('computed dM is not finite; published zeros')
             dM, path = np.zeros(len(COORDS)), 'none'

@@ -42,10 +42,10 @@ from trajectory_msgs.msg import JointTrajectory
 from ..model import COORDS
 from ..program import ProgramWindow
 from ..servo import PneumaticServo, ServoParams
-from .common import (BipedNode, bounded, file_by_stamp, load_synergy, ParameterSpec,
+from .common import (BipedNode, bounded, load_synergy, ParameterSpec,
                      POSITION_LIMIT, QOS_CONTROL, QOS_PROGRAM, RATE_LIMIT, run_node, stamp_ns,
-                     STORE_HORIZON_NS, valid_stamp_ns, VALUE_LIMIT)
-from .load_feedforward import SERVO_PARAMS, servo_bank
+                     STORE_HORIZON_NS, TickJoin, valid_stamp_ns, VALUE_LIMIT)
+from .programs import SERVO_PARAMS, servo_bank
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz (for the reflected inertia of the drive)',
@@ -77,8 +77,7 @@ WINDOWS = 4
 def _window(msg: JointTrajectory, column: int) -> ProgramWindow:
     # knot times in integer ns, then seconds: one knot is the same float in every window
     t0 = stamp_ns(msg.header.stamp)
-    times = [(t0 + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec) / 1e9
-             for p in msg.points]
+    times = [(t0 + stamp_ns(p.time_from_start)) / 1e9 for p in msg.points]
     q = [p.positions[column] for p in msg.points]
     dq = [p.velocities[column] for p in msg.points]
     if not (bounded(q, POSITION_LIMIT) and bounded(dq, RATE_LIMIT)):
@@ -146,8 +145,7 @@ class JointServo(BipedNode):
         self.programs = WindowStore()
         self.feedforwards = WindowStore()
         self.dM = 0.0
-        self.dM_at = {}            # sync_compensation: stamp ns -> dM of that tick
-        self.waiting = {}          # sync_compensation: the tick waiting for its dM
+        self.join = TickJoin(self, ('dM',), 'conflicting_compensation')   # sync_compensation
         self.t_prev = None
         self.ns_prev = None        # stamp (ns) of the last tick answered
         self.ns_seen = None        # stamp (ns) of the newest tick in sequence (answered or not)
@@ -238,16 +236,10 @@ class JointServo(BipedNode):
             return
         if self.ns_prev is not None and ns <= self.ns_prev:
             return                             # a tick already answered: nothing to do
-        old = self.dM_at.get(ns)
-        if old is not None:
-            if old != v:
-                self.counters['conflicting_compensation'] += 1   # keep the first
-            return
-        if not file_by_stamp(self.dM_at, ns, v, self.ns_seen):
-            self.counters['dropped_future'] += 1
+        if not self.join.file('dM', ns, v, self.ns_seen):
             return
         self.dM = v
-        waiting = self.waiting.pop(ns, None)
+        waiting = self.join.waiting_for(ns)
         if waiting is not None:
             self.on_state(waiting)
 
@@ -286,7 +278,7 @@ class JointServo(BipedNode):
                                       f't = {ns / 1e9:.3f} s (was {prev / 1e9:.3f} s)')
             self._odd = []
             self.ns_prev = self.t_prev = self.ns_seen = None
-            self.dM_at.clear()
+            self.join = TickJoin(self, ('dM',), 'conflicting_compensation')
             return True
         self.counters['late_states' if ns < prev else 'early_states'] += 1
         return False
@@ -324,12 +316,10 @@ class JointServo(BipedNode):
             return
         dM = self.dM if self.p['use_compensation'] else 0.0
         if self._synced():
-            if ns not in self.dM_at:
-                self.waiting = {ns: msg}            # answered when its dM arrives
+            if not self.join.has(ns, ('dM',)):
+                self.join.wait(ns, msg)             # answered when its dM arrives
                 return
-            dM = self.dM_at[ns]
-            for k in [k for k in self.dM_at if k <= ns]:
-                del self.dM_at[k]
+            dM, = self.join.take(ns, ('dM',))
         u = program.value(t)
         if self.p['use_feedforward']:
             ff = self.feedforwards.covering(t)

@@ -25,43 +25,21 @@ servo parameters as the joint servos (biped_control.program.drive_servo_params).
 Topic: ``feedforward`` (trajectory_msgs/JointTrajectory, QOS_PROGRAM): joint_names = the 8
 drives (model.COORDS); per point, positions = K_j [rad], velocities = K_j' [rad/s] (by
 differences), effort = F_Lj [N m]; published for a window ahead of the clock, driven by
-``/clock`` as the function generators are (function_generator.ProgramClock).
+``/clock`` as the function generators are (programs.ProgramClock).
 """
 
 from __future__ import annotations
 
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
-from rclpy.time import Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..model import COORDS
-from ..program import drive_servo_params, LoadProgram
+from ..program import LoadProgram
 from ..servo import equivalent_input
-from .common import BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
-from .function_generator import (_ns_duration, grid_start, knots_ns, make_schedule,
-                                 PROGRAM_PARAMS, ProgramClock, switch_to, window_rule)
-
-SERVO_PARAMS = (
-    ParameterSpec('bandwidth_hz', 6.0, 'leg and trunk servo bandwidth f_n (Hz): kp = J '
-                  '(2 pi f_n)^2, J the geometric mean of A[j, j] over the period', lo=0.1,
-                  hi=20.0, read_only=True),
-    ParameterSpec('frontal_bandwidth_hz', 1.0, 'bandwidth of the frontal (theta) drive (Hz)',
-                  lo=0.1, hi=20.0, read_only=True),
-    ParameterSpec('zeta', 0.8, 'servo damping ratio: kd = 2 zeta J 2 pi f_n', lo=0.1, hi=3.0,
-                  read_only=True),
-    ParameterSpec('tau_a', 0.03, 'pneumatic actuator lag time constant (s)', lo=0.001, hi=0.2,
-                  read_only=True),
-    ParameterSpec('tau_max', 0.0, 'torque saturation (N m); 0: 1.25 x the peak nominal load, '
-                  'at least 150 N m', lo=0.0, hi=5000.0, read_only=True),
-)
-
-
-def servo_bank(node, syn):
-    """Return the drives' ServoParams (8,) from a node's servo parameters."""
-    p = node.p
-    return drive_servo_params(syn, p['bandwidth_hz'], p['frontal_bandwidth_hz'], p['zeta'],
-                              p['tau_a'], p['tau_max'] or None)
+from .common import BipedNode, load_synergy, QOS_CONTROL, QOS_PROGRAM, run_node, stamp_msg
+from .programs import (grid_start, knots_ns, make_schedule, ns_duration, PROGRAM_PARAMS,
+                       ProgramClock, SERVO_PARAMS, servo_bank, switch_to, window_rule)
 
 
 PARAMS = PROGRAM_PARAMS + SERVO_PARAMS
@@ -130,16 +108,16 @@ class LoadFeedforward(BipedNode):
         dK = ((K[2:] - K[:-2]) / (2 * h))
         K, F, ns = K[1:-1], F[1:-1], ns[1:-1]
         msg = JointTrajectory()
-        msg.header.stamp = Time(nanoseconds=int(ns[0])).to_msg()
+        msg.header.stamp = stamp_msg(int(ns[0]))
         msg.joint_names = list(COORDS)
         msg.points = [JointTrajectoryPoint(positions=K[k].tolist(), velocities=dK[k].tolist(),
                                            effort=F[k].tolist(),
-                                           time_from_start=_ns_duration(int(ns[k] - ns[0])))
+                                           time_from_start=ns_duration(int(ns[k] - ns[0])))
                       for k in range(len(ns))]
         return msg
 
     def publish_window(self, now_ns: int | None = None) -> None:
-        """Publish the window starting on the publish grid (function_generator.grid_start)."""
+        """Publish the window starting on the publish grid (programs.grid_start)."""
         now_ns = self.program_clock.now_ns if now_ns is None else now_ns
         self.pub.publish(self.window_at(grid_start(now_ns, self.p['publish_period'])))
 

@@ -65,7 +65,6 @@ import json
 from pathlib import Path
 import time
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 import mujoco
@@ -79,7 +78,7 @@ from ..model import BipedModel, COORDS
 from ..plant import Plant, TRANSDUCER_ORDER
 from ..params import load_limits
 from .common import (BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, run_node,
-                     STORE_HORIZON_NS, valid_stamp_ns)
+                     stamp_msg, STORE_HORIZON_NS, valid_stamp_ns)
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz: the plant starts in its pose at phase 0',
@@ -203,8 +202,7 @@ class PlantSimulator(BipedNode):
         return self.tick * self.period_ns / 1e9
 
     def _stamp(self):
-        ns = self.tick * self.period_ns
-        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        return stamp_msg(self.tick * self.period_ns)
 
     # ------------------------------------------------------------------ output
     def _reading(self) -> tuple:

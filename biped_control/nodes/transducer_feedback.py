@@ -25,7 +25,7 @@ From the tick's ``foot_forces`` of that foot's three pads (F_Az, F_Bz, F_Cz):
   unyawed): in single support their forces vanish and this is eq. 35 of the anchor foot
   alone; in double support the ZMP law's point lies between the feet (up to 0.4 m from the
   anchor's N at heel strike), where the anchor's forces alone would give no meaningful
-  moment.  This is what :class:`biped_control.control_loop.TransducerCompensation` does with
+  moment.  This is what :class:`biped_control.compensation.TransducerCompensation` does with
   the measured pad positions (the topic contract carries only the six forces);
 * ``dM_x, dM_y``: the increments against the nominal regime
   (:func:`biped_control.transducer.increments`); the nominal forces are those of the
@@ -54,17 +54,18 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
 
-from ..control_loop import CompensationParams, FunctionGenerators, TransducerCompensation
-from ..model import BipedModel, COORDS, SIDES
+from ..compensation import CompensationParams, TransducerCompensation
+from ..program import FunctionGenerators
+from ..model import BipedModel, SIDES
 from ..plant import TRANSDUCER_ORDER
 from ..synergy import Synergy
 from ..zmp import ZmpDynamics
 from ..transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
                           moments_from_forces, solve_increments, unloaded_transducers)
-from .common import (BipedNode, file_by_stamp, load_synergy, ParameterSpec, POSITION_LIMIT,
-                     QOS_CONTROL, RATE_LIMIT, run_node, stamp_ns, TickSequence,
-                     valid_stamp_ns, VALUE_LIMIT)
-from .function_generator import dominant, make_schedule, switch_to
+from .common import (BipedNode, check_joint_states, count_sequence,
+                     load_synergy, ParameterSpec, QOS_CONTROL, run_node, stamp_ns,
+                     stamp_seconds, TickJoin, TickSequence, valid_stamp_ns, VALUE_LIMIT)
+from .programs import dominant, FEEDBACK_FIELDS, feedback_message, make_schedule, switch_to
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz (ZMP law, anchor, eq. 39 coefficients)',
@@ -78,43 +79,6 @@ PARAMS = (
     ParameterSpec('sync', False, 'compute a tick only with the foot_forces stamped with it '
                   '(lock-step); false: with the newest', read_only=True),
 )
-
-#: Order of the transducer_feedback array (its layout label).
-FEEDBACK_FIELDS = ('M_x', 'M_y', 'dM_x', 'dM_y', 'ddpsi', 'ddtheta', 'all_loaded')
-FEEDBACK_LABEL = ','.join(FEEDBACK_FIELDS)
-
-
-def stamp_seconds(msg) -> float:
-    """Return a message's header stamp in seconds."""
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
-def check_joint_states(msg: JointState) -> tuple[np.ndarray, np.ndarray] | str:
-    """Return (q, dq) in COORDS order from a joint state, or why it is rejected."""
-    names = list(msg.name)
-    if len(names) != len(COORDS) or set(names) != set(COORDS):
-        unknown = sorted(set(names) - set(COORDS))[:3]
-        return f'joint_states: names must be COORDS (unknown {unknown}, got {len(names)})'
-    if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-        return 'joint_states: names, positions and velocities do not match'
-    if valid_stamp_ns(msg.header.stamp) is None:
-        return 'joint_states: stamp before 0 or nanosec >= 1e9'
-    idx = [names.index(c) for c in COORDS]
-    q = np.asarray(msg.position, float)[idx]
-    dq = np.asarray(msg.velocity, float)[idx]
-    if not (np.all(np.abs(q) <= POSITION_LIMIT) and np.all(np.abs(dq) <= RATE_LIMIT)):
-        return 'joint_states: NaN, inf or implausible angles or rates'
-    return q, dq
-
-
-def count_sequence(node, ticks: TickSequence, ns: int) -> str:
-    """Classify tick ``ns`` with ``ticks``; count late, early and resynchronised ticks."""
-    kind = ticks.check(ns)
-    if kind in ('late', 'early'):
-        node.counters[f'{kind}_states'] += 1
-    node.counters['resyncs'] = ticks.resyncs
-    node.newest_ns = ticks.newest
-    return kind
 
 
 def other_sole_offsets(syn: Synergy, bm: BipedModel) -> np.ndarray:
@@ -131,14 +95,6 @@ def other_sole_offsets(syn: Synergy, bm: BipedModel) -> np.ndarray:
         other = bm.sole_site[SIDES[1 - int(syn.anchor[i])]]
         out[i] = np.asarray(zd.data.site_xpos[other], float) - np.asarray(syn.anchor_pos[i])
     return out
-
-
-def feedback_message(values, stamp=None) -> JointState:
-    """Return the transducer_feedback message: FEEDBACK_FIELDS and their values, stamped."""
-    msg = JointState(name=list(FEEDBACK_FIELDS), effort=[float(v) for v in values])
-    if stamp is not None:
-        msg.header.stamp = stamp
-    return msg
 
 
 class NominalRegime:
@@ -167,7 +123,7 @@ class TransducerFeedback(BipedNode):
     A ``gait_command`` (geometry_msgs/Vector3Stamped: S, T) switches the nominal regime to
     another synergy of ``synergy_library`` at the step boundary where the function generators
     switch (biped_control.schedule.GaitSchedule), by the larger share of the blend
-    (function_generator.dominant).
+    (programs.dominant).
     """
 
     def __init__(self, **kwargs):
@@ -181,8 +137,7 @@ class TransducerFeedback(BipedNode):
         self.switch_time = None
         self.regimes = {id(self.synergy): NominalRegime(self.synergy, self.bm)}
         self.forces = None
-        self.forces_at = {}        # sync: stamp ns -> the six forces of that tick
-        self.waiting = {}          # sync: the tick waiting for its forces
+        self.join = TickJoin(self, ('forces',), 'conflicting_forces')     # sync
         self.ticks = 0
         self.sequence = TickSequence()
         self.newest_ns = None      # the newest tick (gait commands stamped before it: late)
@@ -222,16 +177,10 @@ class TransducerFeedback(BipedNode):
             return
         if self.newest_ns is not None and ns < self.newest_ns:
             return                                  # a tick already computed
-        old = self.forces_at.get(ns)
-        if old is not None:
-            if not np.array_equal(old, f):
-                self.counters['conflicting_forces'] += 1      # keep the first
-            return
-        if not file_by_stamp(self.forces_at, ns, f, self.newest_ns):
-            self.counters['dropped_future'] += 1
+        if not self.join.file('forces', ns, f, self.newest_ns):
             return
         self.forces = f
-        waiting = self.waiting.pop(ns, None)
+        waiting = self.join.waiting_for(ns)
         if waiting is not None:
             self.on_state(waiting)
 
@@ -262,17 +211,15 @@ class TransducerFeedback(BipedNode):
             return
         forces = self.forces
         if self.p['sync']:
-            if ns not in self.forces_at:
-                self.waiting = {ns: msg}          # computed when its forces arrive
+            if not self.join.has(ns, ('forces',)):
+                self.join.wait(ns, msg)           # computed when its forces arrive
                 return
-            forces = self.forces_at[ns]
-            for k in [k for k in self.forces_at if k < ns]:
-                del self.forces_at[k]
+            forces, = self.join.take(ns, ('forces',), keep=True)
         if forces is None:
             self.counters['forces_missing'] += 1
             return
         try:
-            self.anchor, values = self.compute(stamp_seconds(msg), forces)
+            self.anchor, values = self.compute(stamp_seconds(msg.header.stamp), forces)
         except np.linalg.LinAlgError:
             self.counters['singular'] += 1
             return
