@@ -31,7 +31,7 @@ ENTRY_POINTS = [
     'compensator = biped_control.nodes.compensator:main',
     'launch_graph = biped_control.launch_graph:main',
     # the scenario and recorder of launch_graph as one process, for launch/graph.launch.py
-    'graph_scenario = biped_control.launch_graph:scenario_main',
+    'graph_scenario = biped_control.nodes.scenario:main',
 ]
 
 setup(

@@ -44,8 +44,8 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 from biped_control import control_loop  # noqa: E402
-from biped_control.launch_graph import (load_graph_config, run_composed,  # noqa: E402
-                                        run_processes)
+from biped_control.graph_config import load_graph_config  # noqa: E402
+from biped_control.launch_graph import run_composed, run_processes  # noqa: E402
 from biped_control.synergy import Synergy  # noqa: E402
 
 

@@ -37,7 +37,7 @@ import time
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from biped_control.launch_graph import load_graph_config, node_plan  # noqa: E402
+from biped_control.graph_config import load_graph_config, node_plan  # noqa: E402
 
 
 def launcher_try(domain: int, sig: int, wait: float) -> str | None:

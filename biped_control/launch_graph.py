@@ -31,148 +31,19 @@ import math
 import os
 from pathlib import Path
 import signal
-import struct
 import subprocess
 import sys
 import time
 
-import numpy as np
-
+from .graph_config import check_graph, load_graph_config, node_plan, STALL_TIMEOUT_S
 from .model import COORDS
-from .params import ConfigError, get, load_yaml
+from .params import ConfigError
+from .run_summary import run_folder, summarize, write_summary
 from .synergy import Synergy
 
-LEG_AND_TRUNK = COORDS   # one function generator and one servo per drive
-
-#: The keys of a graph file (another key, e.g. a misspelt ``durration``, is an error).
-GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'feedforward',
-              'compensation', 'bandwidth_hz', 'frontal_bandwidth_hz', 'out', 'bag',
-              'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
-              'stall_timeout', 'sensor_delay')
-#: Wall time (s) without a tick after which a graph that has started counts as hung (the
-#: default of ``stall_timeout``).  Before the plant's first tick the limit is STARTUP_S or
-#: four stall_timeouts, whichever is longer (18 processes take 10 s to start on 2 busy cores).
-STALL_TIMEOUT_S = 30.0
+#: Wall time (s) the graph may take to its plant's first tick (or four stall_timeouts, if
+#: longer): 18 processes take 10 s to start on 2 busy cores.
 STARTUP_S = 60.0
-
-
-def _unknown_keys(d: dict, allowed, where: str) -> None:
-    extra = sorted(str(k) for k in d if k not in allowed)
-    if extra:
-        raise ConfigError(f'{where}: unknown key(s) {", ".join(extra)} (known: '
-                          f'{", ".join(allowed)})')
-
-
-def load_graph_config(path: str | None) -> dict:
-    """Read and validate the graph file; errors name the key."""
-    from .params import default_config_path
-    p = Path(path) if path else default_config_path('graph.yaml')
-    data = load_yaml(p)
-    try:
-        g = get(data, 'graph', '', 'map')
-        extra = sorted(str(k) for k in data if k != 'graph')
-        if extra:
-            raise ConfigError(f'unknown top-level key(s) {", ".join(extra)}')
-        _unknown_keys(g, GRAPH_KEYS, 'graph')
-        cfg = {
-            'synergy_file': get(g, 'synergy_file', 'graph', 'str'),
-            'mode': get(g, 'mode', 'graph', 'str'),
-            'timing': get(g, 'timing', 'graph', 'str'),
-            'control_period': get(g, 'control_period', 'graph', lo=1e-4, hi=0.05),
-            'duration': get(g, 'duration', 'graph', lo=0.0, hi=3600.0),
-            'feedforward': get(g, 'feedforward', 'graph', 'bool'),
-            'compensation': get(g, 'compensation', 'graph', 'str'),
-            'bandwidth_hz': get(g, 'bandwidth_hz', 'graph', lo=0.1, hi=20.0),
-            'frontal_bandwidth_hz': get(g, 'frontal_bandwidth_hz', 'graph', lo=0.1, hi=20.0),
-            'out': get(g, 'out', 'graph', 'str'),
-            'bag': get(g, 'bag', 'graph', 'bool'),
-            'clock_period': get(g, 'clock_period', 'graph', lo=0.0, hi=0.05, default=0.02),
-            'sensor_delay': get(g, 'sensor_delay', 'graph', lo=0.0, hi=0.1, default=0.0),
-            'stall_timeout': get(g, 'stall_timeout', 'graph', lo=1.0, hi=3600.0,
-                                 default=STALL_TIMEOUT_S),
-            'push': None,
-            'gait_change': None,
-            'synergy_library': [str(x) for x in get(g, 'synergy_library', 'graph', 'list',
-                                                    default=[])],
-        }
-        change = g.get('gait_change')
-        if change is not None:
-            gp = 'graph.gait_change'
-            get(g, 'gait_change', 'graph', 'map')
-            _unknown_keys(change, ('t', 'S', 'T'), gp)
-            cfg['gait_change'] = {'t': get(change, 't', gp, lo=0.0, hi=1e6),
-                                  'S': get(change, 'S', gp, lo=0.0, lo_open=True, hi=5.0),
-                                  'T': get(change, 'T', gp, lo=0.0, lo_open=True, hi=20.0)}
-        steps = get(g, 'steps', 'graph', 'int', lo=0, hi=100000, default=0)
-        cfg['steps'] = steps
-        push = g.get('push')
-        if push is not None:
-            pp = 'graph.push'
-            get(g, 'push', 'graph', 'map')
-            _unknown_keys(push, ('t', 'body', 'force'), pp)
-            force = get(push, 'force', pp, 'list')
-            if len(force) != 3 or not all(isinstance(f, (int, float)) and math.isfinite(f)
-                                          for f in force):
-                raise ConfigError('graph.push.force: must be three finite numbers (N)')
-            cfg['push'] = {'t': get(push, 't', pp, lo=0.0, hi=1e6),
-                           'body': get(push, 'body', pp, 'str'),
-                           'force': [float(f) for f in force]}
-    except ConfigError as exc:
-        raise ConfigError(f'{p}: {exc}') from None
-    for key, allowed in (('mode', ('composed', 'processes')),
-                         ('timing', ('lockstep', 'realtime')),
-                         ('compensation', ('none', 'gyro', 'transducer', 'auto'))):
-        if cfg[key] not in allowed:
-            raise ConfigError(f'{p}: graph.{key}: must be one of {", ".join(allowed)}, '
-                              f'got {cfg[key]!r}')
-    return cfg
-
-
-def clock_every(cfg: dict) -> int:
-    """Return the plant's ``clock_every``: /clock every ``clock_period`` s (at least every tick).
-
-    Only the program publishers (function generators, load feedforward) read /clock, and they
-    need it at their publish period, not every tick: each /clock message costs one callback in
-    each of them (nine processes in processes mode).
-    """
-    return max(1, int(round(cfg['clock_period'] / cfg['control_period'])))
-
-
-def node_plan(cfg: dict) -> list:
-    """Return [(module, class name, node name, parameters)] of the graph."""
-    # no node needs ROS sim time: the plant stamps every message with its tick, the servos and
-    # feedback blocks run on those stamps, and the program publishers on /clock messages
-    common = {'synergy_file': cfg['synergy_file'], 'use_sim_time': False}
-    library = {'synergy_library': ','.join(cfg.get('synergy_library', []))}
-    servo = {'bandwidth_hz': cfg['bandwidth_hz'],
-             'frontal_bandwidth_hz': cfg['frontal_bandwidth_hz']}
-    plan = [('plant_simulator', 'PlantSimulator', 'plant_simulator',
-             {**common, 'mode': cfg['timing'],
-              'control_period': cfg['control_period'], 'duration': cfg['duration'],
-              'clock_every': clock_every(cfg), 'sensor_delay': cfg.get('sensor_delay', 0.0)}),
-            ('load_feedforward', 'LoadFeedforward', 'load_feedforward',
-             {**common, **servo, **library})]
-    for j in LEG_AND_TRUNK:
-        plan.append(('function_generator', 'FunctionGenerator', f'fg_{j}',
-                     {**common, **library, 'joint': j}))
-        plan.append(('joint_servo', 'JointServo', f'servo_{j}',
-                     {**common, **servo, 'joint': j,
-                      'control_period': cfg['control_period'],
-                      'use_feedforward': cfg['feedforward'],
-                      'use_compensation': cfg['compensation'] != 'none',
-                      'sync_compensation': cfg['timing'] == 'lockstep'}))
-    # the plant starts once every program publisher hears /clock and every tick reader is in
-    plan[0][3]['start_clock_subscribers'] = 1 + len(LEG_AND_TRUNK)
-    plan[0][3]['start_push_publishers'] = int(bool(cfg.get('push')))   # the scenario node
-    plan[0][3]['start_state_subscribers'] = len(LEG_AND_TRUNK) + bool(cfg.get('bag')) \
-        + 2 * (cfg['compensation'] != 'none')
-    if cfg['compensation'] != 'none':
-        plan.append(('transducer_feedback', 'TransducerFeedback', 'transducer_feedback',
-                     {**common, **library, 'sync': cfg['timing'] == 'lockstep'}))
-        plan.append(('compensator', 'CompensatorNode', 'compensator',
-                     {**common, **library, 'mode': cfg['compensation'],
-                      'sync': cfg['timing'] == 'lockstep'}))
-    return plan
 
 
 def _ros_value(v) -> str:
@@ -182,78 +53,6 @@ def _ros_value(v) -> str:
     if v == '':
         return "''"
     return str(v)
-
-
-#: The nodes that subscribe ``gait_command`` (the scenario waits for all of them).
-GAIT_FOLLOWERS = ('function_generator', 'load_feedforward', 'transducer_feedback',
-                  'compensator')
-
-
-def make_scenario(cfg: dict, plan: list, log=print, context_kwargs: dict | None = None):
-    """Return the launcher's own node: it sends the scenario's events, stamped with their time.
-
-    A push (geometry_msgs/WrenchStamped on ``push``) and a change of S and T
-    (geometry_msgs/Vector3Stamped on ``gait_command``) are each published once, as soon as all
-    their subscribers are matched (the plant; every generator and the feedforward), stamped
-    with the scenario's time: the plant applies a push from its stamp on and the generators
-    switch at the step boundary after theirs, so when the event was sent does not matter and
-    a lock-step run repeats exactly, in either mode.  The node also collects the nodes'
-    diagnostics (``switch_time``, and the plant's progress in processes mode).
-    """
-    from geometry_msgs.msg import Vector3Stamped, WrenchStamped
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.clock import Clock, ClockType
-    from rclpy.node import Node
-
-    from .nodes.common import QOS_CONTROL
-
-    node = Node('scenario', **(context_kwargs or {}))
-    node.events = []                  # [publisher, message, subscribers needed, description]
-    node.diagnostics = {}             # node name -> {key: value} of its newest status
-
-    def stamped(msg, t):
-        ns = int(round(t * 1e9))
-        msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
-        return msg
-
-    if cfg.get('push'):
-        pu = cfg['push']
-        w = stamped(WrenchStamped(), pu['t'])
-        w.header.frame_id = pu['body']
-        w.wrench.force.x, w.wrench.force.y, w.wrench.force.z = pu['force']
-        node.events.append([node.create_publisher(WrenchStamped, 'push', QOS_CONTROL), w, 1,
-                            f"push {pu['force']} N on {pu['body']} at t = {pu['t']:g} s"])
-    if cfg.get('gait_change'):
-        gc = cfg['gait_change']
-        v = stamped(Vector3Stamped(), gc['t'])
-        v.vector.x, v.vector.y = gc['S'], gc['T']
-        need = sum(1 for mod, *_ in plan if mod in GAIT_FOLLOWERS)
-        node.events.append([node.create_publisher(Vector3Stamped, 'gait_command', QOS_CONTROL),
-                            v, need, f"gait command S = {gc['S']:g}, T = {gc['T']:g} "
-                            f"stamped t = {gc['t']:g} s"])
-
-    def send():
-        # the timer may fire once more while Ctrl-C shuts the context down: then do nothing
-        if not node.context.ok():
-            return
-        try:
-            for ev in list(node.events):
-                pub, msg, need, what = ev
-                if pub.get_subscription_count() >= need:
-                    pub.publish(msg)
-                    node.events.remove(ev)
-                    log(f'  sent {what}')
-        except Exception:                    # noqa: B902 - rclpy raises several kinds here
-            if node.context.ok():
-                raise
-
-    def on_diag(msg):
-        for st in msg.status:
-            node.diagnostics[st.name.lstrip('/')] = {kv.key: kv.value for kv in st.values}
-
-    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS_CONTROL)
-    node.create_timer(0.02, send, clock=Clock(clock_type=ClockType.STEADY_TIME))
-    return node
 
 
 def _die_with_parent() -> None:
@@ -282,6 +81,8 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
 
     from .nodes.common import make_executor
     from .nodes.plant_simulator import UNSTABLE_STATUS
+    from .nodes.recorder import make_recorder
+    from .nodes.scenario import make_scenario
     procs = []
     env = dict(os.environ)
     # no node renders: without MUJOCO_GL, `import mujoco` probes for GLFW by running
@@ -446,92 +247,6 @@ class ProgressWatch:
         return None
 
 
-def _cdr_stamp_ns(data: bytes) -> int | None:
-    """Return the header stamp (ns) of a serialized message whose first field is a Header.
-
-    None for a stamp before 0 or with nanosec >= 1e9 (a bag's time is an unsigned integer).
-    """
-    try:
-        sec, nsec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
-    except (struct.error, IndexError):
-        return None
-    if sec < 0 or nsec >= 1_000_000_000:
-        return None
-    return sec * 1_000_000_000 + nsec
-
-
-def make_recorder(context_kwargs: dict, bag_path: Path):
-    """Return a node that writes every RECORDED topic, raw, to an MCAP bag.
-
-    The bag time of a message is its header stamp (the plant's tick; every recorded topic is
-    stamped, recording.STAMPED; a type without a header would get the newest stamp seen).
-    So the recorder needs no /clock and the bag holds every tick exactly, whatever the /clock
-    rate.
-    """
-    from rclpy.node import Node
-    import importlib
-
-    from .nodes.common import QOS_RECORD
-    from .recording import BagWriter, RECORDED, STAMPED
-
-    node = Node('recorder', **context_kwargs)
-    node.bag = BagWriter(bag_path)
-    node.newest_ns = 0
-    for topic, ty in RECORDED.items():
-        def cb(data, topic=topic, stamped=ty in STAMPED):
-            if stamped:
-                ns = _cdr_stamp_ns(data)
-                if ns is not None:      # a bad stamp (before 0): the newest good one
-                    node.newest_ns = ns
-            node.bag.write(topic, node.newest_ns, data)
-        pkg, _, name = ty.split('/')
-        msg_type = getattr(importlib.import_module(f'{pkg}.msg'), name)
-        node.create_subscription(msg_type, topic, cb, QOS_RECORD, raw=True)
-    return node
-
-
-def scenario_main(argv=None) -> int:
-    """``graph_scenario``: the scenario and recorder nodes as a process, for graph.launch.py.
-
-    launch/graph.launch.py starts the node plan; this process sends the graph file's stamped
-    events (a push, a change of S and T) and, with ``--bag``, records the bag, until shut down.
-    """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    from .nodes.common import make_executor, spin_until
-    ap = argparse.ArgumentParser(prog='graph_scenario', description=scenario_main.__doc__
-                                 .splitlines()[0])
-    ap.add_argument('--config', default=None, help='graph file (default config/graph.yaml)')
-    ap.add_argument('--bag', default=None, help='record a rosbag2 (MCAP) into this new folder')
-    argv = list(sys.argv[1:] if argv is None else argv)
-    a = ap.parse_args(argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv)
-    try:
-        cfg = load_graph_config(a.config)
-    except ConfigError as exc:
-        print(f'graph_scenario: error: {exc}', file=sys.stderr)
-        return 2
-    rclpy.init(args=argv)
-    nodes = []
-    try:
-        nodes.append(make_scenario(cfg, node_plan(cfg)))
-        if a.bag:
-            nodes.append(make_recorder({}, Path(a.bag)))
-        ex = make_executor()
-        for n in nodes:
-            ex.add_node(n)
-        spin_until(ex)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for n in nodes:
-            if hasattr(n, 'bag'):
-                n.bag.close()
-            n.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
 def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
     """Run every node in this process under one executor until the plant's duration."""
     import importlib
@@ -543,6 +258,8 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
     from rclpy.task import Future
 
     from .nodes.common import make_executor, spin_until
+    from .nodes.recorder import make_recorder
+    from .nodes.scenario import make_scenario
     rclpy.init()
     nodes = []
     try:
@@ -612,120 +329,6 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
-
-
-def reference_program(cfg: dict):
-    """Return the program the run should have followed: the synergy, or its schedule.
-
-    With a gait change the schedule switches at the step boundary after the command's stamp,
-    as every generator does (biped_control.schedule.GaitSchedule.request).
-    """
-    syn = Synergy.load(cfg['synergy_file'])
-    gc = cfg.get('gait_change')
-    if not gc:
-        return syn
-    from .schedule import GaitSchedule
-    sch = GaitSchedule(syn, 0.0)
-    new = [s for s in (Synergy.load(p) for p in cfg['synergy_library'])
-           if abs(s.meta['S'] - gc['S']) < 1e-6 and abs(s.meta['T'] - gc['T']) < 1e-6]
-    if new:
-        sch.request(gc['t'], new[0])
-    return sch
-
-
-def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
-    """Add the tracking error and the ZMP figures of the recorded run to ``res``; plot them."""
-    from .model import BipedModel
-    from .recording import (measured_zmp, read_run, run_plots, tracking, zmp_plot,
-                            zmp_tracking)
-    ref = reference_program(cfg)
-    run = read_run(bag)
-    if len(run['t']):
-        res['rms_joint_error_deg'] = dict(zip(COORDS, tracking(run, ref)['rms_deg'].tolist()))
-        run_plots(run, Synergy.load(cfg['synergy_file']), out)
-        bm = BipedModel()
-        zmp_plot(run, ref, bm, out)
-        from .video import pictures
-        res.update(pictures(run, bm, bag, out))  # walk.gif, the biped as markers in the bag
-        z = measured_zmp(run, bm)
-        res['ticks_with_a_foot_on_an_edge'] = float(np.mean(
-            [not (lo[:3].all() or lo[3:].all()) for lo in z['loaded']]))
-        zt = zmp_tracking(run, Synergy.load(cfg['synergy_file']), bm)
-        res['zmp_error_single_support_m'] = {k: zt[k] for k in ('median', 'p95')}
-        res['ticks_without_ground_force'] = zt['ticks_without_support']
-        res['transducer_valid_in_single_support'] = zt['transducer_valid']
-    return res
-
-
-def check_graph(cfg: dict) -> None:
-    """Check what the graph file names: files, the time step, the push, the gait change.
-
-    Raises ValueError (ConfigError) naming the key: a synergy file that is missing, corrupt
-    or holds NaN (nodes.common.load_synergy), a control_period that is no multiple of the
-    model time step, a push on a body the model lacks or beyond ``limits.max_push_force``, a
-    gait change to an (S, T) that no synergy of the library has.
-    """
-    import mujoco
-
-    from .model import BipedModel
-    from .nodes.common import load_synergy
-    from .params import load_limits
-    syns = [load_synergy(cfg['synergy_file'])] + [load_synergy(p)
-                                                  for p in cfg['synergy_library']]
-    bm = BipedModel()
-    ts = float(bm.model.opt.timestep)
-    ratio = cfg['control_period'] / ts
-    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:
-        raise ConfigError(f"graph.control_period: {cfg['control_period']} s must be an "
-                          f'integer multiple of the model timestep {ts} s')
-    ratio = cfg.get('sensor_delay', 0.0) / ts
-    if abs(ratio - round(ratio)) > 1e-6:
-        raise ConfigError(f"graph.sensor_delay: {cfg['sensor_delay']} s must be an integer "
-                          f'multiple of the model timestep {ts} s')
-    pu = cfg.get('push')
-    if pu:
-        if mujoco.mj_name2id(bm.model, mujoco.mjtObj.mjOBJ_BODY, pu['body']) <= 0:
-            raise ConfigError(f"graph.push.body: the model has no body {pu['body']!r}")
-        lim = load_limits().max_push_force
-        if float(np.linalg.norm(pu['force'])) > lim:
-            raise ConfigError(f'graph.push.force: beyond limits.max_push_force = {lim:g} N '
-                              '(config/biped.yaml)')
-    gc = cfg.get('gait_change')
-    if gc and not any(abs(s.meta['S'] - gc['S']) < 1e-6 and abs(s.meta['T'] - gc['T']) < 1e-6
-                      for s in syns):
-        have = ', '.join(f"(S={s.meta['S']:g}, T={s.meta['T']:g})" for s in syns)
-        raise ConfigError(f"graph.gait_change: no synergy for S={gc['S']:g}, T={gc['T']:g} "
-                          f'in synergy_file and synergy_library (have {have})')
-
-
-def run_folder(out: str) -> Path:
-    """Make and return a new run folder ``out/<time>`` (``-2``, ``-3`` ... when it exists)."""
-    base = Path(out)
-    if base.exists() and not base.is_dir():
-        raise ConfigError(f'graph.out: {base} exists and is not a directory')
-    stamp = time.strftime('%Y%m%d-%H%M%S')
-    for k in range(1, 1000):
-        folder = base / (stamp if k == 1 else f'{stamp}-{k}')
-        try:
-            folder.mkdir(parents=True)
-            return folder
-        except FileExistsError:
-            continue
-        except OSError as exc:
-            raise ConfigError(f'graph.out: cannot make {folder}: {exc.strerror}') from None
-    raise ConfigError(f'graph.out: no free run folder name in {base}')  # pragma: no cover
-
-
-def write_summary(out: Path, res: dict) -> None:
-    """Write ``summary.json`` (every run, whatever its end: ``status`` and ``reason``)."""
-    (out / 'summary.json').write_text(json.dumps(res, indent=2, default=_json_default))
-
-
-def _json_default(v):
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return str(v)
 
 
 def main(argv=None) -> int:

@@ -26,7 +26,8 @@ import time
 import numpy as np
 import pytest
 
-from biped_control.launch_graph import load_graph_config, run_composed
+from biped_control.graph_config import load_graph_config
+from biped_control.launch_graph import run_composed
 from biped_control.recording import read_run, tracking
 from biped_control.synergy import Synergy
 
@@ -237,7 +238,7 @@ def _step_boundary_after(t, synergy_file):
 
 def test_S_changed_while_walking(level_file, level09_file, tmp_path):
     """A gait command at t = 1.0 s: every generator switches at the next step boundary."""
-    from biped_control.launch_graph import reference_program
+    from biped_control.run_summary import reference_program
     lib = level09_file
     T = Synergy.load(lib).period
     cfg = _cfg(level_file, tmp_path, duration=3.0, synergy_library=[str(lib)],
@@ -355,5 +356,5 @@ def test_sensor_delay_in_the_graph(level_file, tmp_path):
     np.testing.assert_array_equal(at(b, 0.006), at(a, 0.002))
     assert not np.array_equal(at(a, 0.002), at(a, 0.0))
     with pytest.raises(ValueError, match='sensor_delay'):
-        from biped_control.launch_graph import check_graph
+        from biped_control.graph_config import check_graph
         check_graph(_cfg(level_file, tmp_path, sensor_delay=0.0015))

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 import yaml
 
-from biped_control.launch_graph import scenario_main
+from biped_control.nodes.scenario import main as scenario_main
 from biped_control.model import COORDS
 from biped_control.recording import read_run
 
@@ -61,8 +61,8 @@ def test_sends_the_push_and_records_until_sigint(rclpy_context, tmp_path) -> Non
     cfg.write_text(yaml.safe_dump(data))
     bag = tmp_path / 'run' / 'bag'
     proc = subprocess.Popen(
-        [sys.executable, '-c', 'import sys; from biped_control.launch_graph import '
-         'scenario_main; sys.exit(scenario_main())', '--config', str(cfg), '--bag', str(bag)],
+        [sys.executable, '-c', 'import sys; from biped_control.nodes.scenario import '
+         'main; sys.exit(main())', '--config', str(cfg), '--bag', str(bag)],
         env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     node = Node('scenario_probe', context=rclpy_context)
     pushes = []

@@ -18,7 +18,7 @@ launch and launch_ros are not on the package index: these tests skip where they 
 imported (build them from the Jazzy sources to run them).  The launch description is
 evaluated as ``ros2 launch`` would (the OpaqueFunction, then each Node's substitutions), and
 each node's name and the parameter file launch_ros writes for it are compared with
-``launch_graph.node_plan`` for the same graph file.
+``graph_config.node_plan`` for the same graph file.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from biped_control.launch_graph import load_graph_config, node_plan
+from biped_control.graph_config import load_graph_config, node_plan
 
 launch = pytest.importorskip('launch')
 launch_ros = pytest.importorskip('launch_ros')

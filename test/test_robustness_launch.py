@@ -26,8 +26,10 @@ import pytest
 import yaml
 
 from biped_control import launch_graph
-from biped_control.launch_graph import (_cdr_stamp_ns, _switch_times, load_graph_config, main,
-                                        ProgressWatch, run_folder)
+from biped_control.graph_config import load_graph_config
+from biped_control.launch_graph import _switch_times, main, ProgressWatch
+from biped_control.nodes.recorder import cdr_stamp_ns
+from biped_control.run_summary import run_folder
 from biped_control.params import ConfigError, default_config_path, load_limits
 
 
@@ -120,9 +122,9 @@ def test_diagnostics_values_and_bad_stamps_never_raise():
     good = b'\x00\x01\x00\x00' + (3).to_bytes(4, 'little') + (5).to_bytes(4, 'little')
     neg = b'\x00\x01\x00\x00' + (-3).to_bytes(4, 'little', signed=True) + bytes(4)
     big = b'\x00\x01\x00\x00' + bytes(4) + (2 * 10 ** 9).to_bytes(4, 'little')
-    assert _cdr_stamp_ns(good) == 3_000_000_005
-    assert _cdr_stamp_ns(neg) is None and _cdr_stamp_ns(big) is None
-    assert _cdr_stamp_ns(b'\x00') is None
+    assert cdr_stamp_ns(good) == 3_000_000_005
+    assert cdr_stamp_ns(neg) is None and cdr_stamp_ns(big) is None
+    assert cdr_stamp_ns(b'\x00') is None
 
 
 def test_progress_watch_times_out():

@@ -78,7 +78,7 @@ def test_run_summary_gets_the_video(synergy_file, tmp_path) -> None:
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
 
-    from biped_control.launch_graph import summarize
+    from biped_control.run_summary import summarize
     from biped_control.plant import TRANSDUCER_ORDER
     from biped_control.recording import BagWriter, read_run
 
