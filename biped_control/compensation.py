@@ -49,7 +49,7 @@ from numpy.typing import ArrayLike
 
 from .model import BipedModel, COORDS, SIDES
 from .program import _periodic_interp, FunctionGenerators
-from .synergy import Synergy
+from .synergy_file import Synergy
 from .transducer import (acceleration_sensitivities, all_loaded, LOAD_THRESHOLD,
                          perturbation_directions, SAGITTAL_BETAS, solve_increments)
 

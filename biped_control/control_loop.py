@@ -59,7 +59,7 @@ from .model import BipedModel, COORDS, SIDES
 from .plant import Plant
 from .program import FunctionGenerators, LoadFeedforward, make_servo_params
 from .servo import PneumaticServo, ServoParams
-from .synergy import Synergy
+from .synergy_file import Synergy
 from .transducer import all_loaded, LOAD_THRESHOLD, measured_support
 
 #: Compensation modes of :func:`run` ('auto': the transducer path while the anchor foot's three
@@ -155,6 +155,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     if torque0 not in ('loads', 'zero'):
         raise ValueError(f"torque0 must be 'loads' or 'zero', got {torque0!r}")
     bm = bm if bm is not None else BipedModel()
+    syn.check_biped(bm.params, "the reference loop's model")
     plant = Plant(bm, rigid_parallelogram=rigid_parallelogram, mass_scale=plant_mass_scale)
     ratio = control_dt / plant.timestep
     n_sub = int(round(ratio))

@@ -186,6 +186,11 @@ def check_graph(cfg: dict) -> None:
     syns = [load_synergy(cfg['synergy_file'])] + [load_synergy(p)
                                                   for p in cfg['synergy_library']]
     bm = BipedModel()
+    for key, syn in zip(['synergy_file'] + ['synergy_library'] * len(syns[1:]), syns):
+        try:
+            syn.check_biped(bm.params, 'config/biped.yaml')
+        except ValueError as exc:
+            raise ConfigError(f'graph.{key}: {exc}') from None
     ts = float(bm.model.opt.timestep)
     ratio = cfg['control_period'] / ts
     if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6:

@@ -39,7 +39,7 @@ from .graph_config import check_graph, load_graph_config, node_plan, STALL_TIMEO
 from .model import COORDS
 from .params import ConfigError
 from .run_summary import run_folder, summarize, write_summary
-from .synergy import Synergy
+from .synergy_file import Synergy
 
 #: Wall time (s) the graph may take to its plant's first tick (or four stall_timeouts, if
 #: longer): 18 processes take 10 s to start on 2 busy cores.

@@ -305,3 +305,20 @@ def load_limits(path: str | os.PathLike | None = None) -> InputLimits:
             max_push_force=get(lim, 'max_push_force', 'limits', lo=0.0, hi=1e7))
     except ConfigError as exc:
         raise ConfigError(f'{p}: {exc}') from None
+
+
+def fingerprint(params: BipedParams) -> str:
+    """Return a short hash of the mechanism ``params`` describe (not of where it was read).
+
+    Two parameter files that give the same segments, geometry, transducers, ranges, contact
+    and simulation settings have the same fingerprint; a synergy records the one it was
+    synthesized for (:meth:`biped_control.synergy_file.Synergy.check_biped`).
+    """
+    import dataclasses
+    import hashlib
+    import json
+    d = dataclasses.asdict(params)
+    d.pop('source', None)
+    text = json.dumps(d, sort_keys=True, default=lambda v: v.tolist() if hasattr(v, 'tolist')
+                      else str(v))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]

@@ -59,6 +59,7 @@ import mujoco
 import numpy as np
 
 from .model import BipedModel, COORDS, SIDES, TRANSDUCERS
+from .synergy_file import CONTACT_NAMES
 from .zmp import ZmpDynamics
 
 #: Order of the six transducer forces: left foot A, B, C, then right foot A, B, C (Fig. 9).
@@ -185,7 +186,6 @@ class Plant:
         j = (i + 1) % n
         w = (u - syn.t[i]) / (syn.t[1] - syn.t[0])
         loads = (1.0 - w) * syn.loads[i] + w * syn.loads[j]
-        from .synergy import CONTACT_NAMES      # local: synergy imports the model stack
         pivot = CONTACT_NAMES.get(int(syn.contact[i, 0]), 'flat')
         self._zd.place(phi, dphi, ddphi, anchor, pos, pivot)
         F, _ = self._zd.ground_wrench()

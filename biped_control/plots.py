@@ -145,7 +145,7 @@ def zmp_on_foot(syn, bm: BipedModel, path: Path) -> None:
     with the heel pad A and the toe line B-C of the foot and the rear foot's toe line; the
     background marks the phases: double support, heel (a), whole foot (b), toes (c).
     """
-    from .synergy import CONTACT_CODES
+    from .synergy_file import CONTACT_CODES
     n = len(syn.t)
     h = n // 2
     tt = syn.t[:h] / syn.period * 100

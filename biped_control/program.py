@@ -35,7 +35,7 @@ import numpy as np
 
 from .model import COORDS
 from .servo import equivalent_input, ServoParams
-from .synergy import Synergy
+from .synergy_file import Synergy
 
 _N8 = len(COORDS)
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from .model import COORDS
 from .params import ConfigError
-from .synergy import Synergy
+from .synergy_file import Synergy
 
 
 def reference_program(cfg: dict):

@@ -201,7 +201,7 @@ def load_synergy(path: str):
     import numpy as np
 
     from ..model import COORDS
-    from ..synergy import Synergy
+    from ..synergy_file import Synergy
     try:
         syn = Synergy.load(path)
     except ValueError:

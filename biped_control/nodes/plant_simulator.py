@@ -149,6 +149,7 @@ class PlantSimulator(BipedNode):
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
         self.synergy = load_synergy(self.p['synergy_file'])
+        self.synergy.check_biped(self.bm.params, "the plant's model")
         self.reset_info = info = self.plant.reset_from_synergy(self.synergy, t=0.0)
         self.index = {n: k for k, n in enumerate(COORDS)}
         self.tick = 0

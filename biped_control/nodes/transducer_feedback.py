@@ -58,7 +58,7 @@ from ..compensation import CompensationParams, TransducerCompensation
 from ..program import FunctionGenerators
 from ..model import BipedModel, SIDES
 from ..plant import TRANSDUCER_ORDER
-from ..synergy import Synergy
+from ..synergy_file import Synergy
 from ..zmp import ZmpDynamics
 from ..transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
                           moments_from_forces, solve_increments, unloaded_transducers)
@@ -134,6 +134,8 @@ class TransducerFeedback(BipedNode):
         self.synergy = load_synergy(self.p['synergy_file'])
         self.bm = BipedModel()
         self.schedule, self.library = make_schedule(self)
+        for syn in [self.synergy] + self.library:      # eq. 39 comes from the model
+            syn.check_biped(self.bm.params, "the transducer block's model")
         self.switch_time = None
         self.regimes = {id(self.synergy): NominalRegime(self.synergy, self.bm)}
         self.forces = None
