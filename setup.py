@@ -22,14 +22,14 @@ package_name = 'biped_control'
 
 # Console entry points: `ros2 run biped_control <name>` runs lib/biped_control/<name>.
 ENTRY_POINTS = [
-    'synthesize_gait = biped_control.synthesize:main',
+    'synthesize_gait = biped_control.synthesis.synthesize:main',
     'function_generator = biped_control.nodes.function_generator:main',
     'load_feedforward = biped_control.nodes.load_feedforward:main',
     'joint_servo = biped_control.nodes.joint_servo:main',
     'plant_simulator = biped_control.nodes.plant_simulator:main',
     'transducer_feedback = biped_control.nodes.transducer_feedback:main',
     'compensator = biped_control.nodes.compensator:main',
-    'launch_graph = biped_control.launch_graph:main',
+    'launch_graph = biped_control.run.launch_graph:main',
     # the scenario and recorder of launch_graph as one process, for launch/graph.launch.py
     'graph_scenario = biped_control.nodes.scenario:main',
 ]

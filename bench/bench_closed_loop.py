@@ -14,7 +14,7 @@
 
 """Benchmark: the closed loop of Fig. 18 on the shipped level gait (the one-process reference).
 
-biped_control.control_loop.run, lock-step, deterministic; the synergy of `bash .ci/main`
+biped_control.run.control_loop.run, lock-step, deterministic; the synergy of `bash .ci/main`
 (out/synergy/level/synergy.npz unless --synergy).  Sections (all by default):
 
 * ``long``: a walk of --seconds (default 600) with each compensation mode: time upright,
@@ -40,7 +40,7 @@ import time
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from biped_control import control_loop as cl  # noqa: E402
-from biped_control.synergy import Synergy  # noqa: E402
+from biped_control.synthesis.synergy import Synergy  # noqa: E402
 
 MODES = ('none', 'gyro', 'transducer', 'auto')
 

@@ -20,7 +20,7 @@ no compensator; `--seconds` of sim time) runs, all in one run of this script,
 * composed: every node in this process under one EventsExecutor (launch_graph.run_composed);
 * processes: one process per node, the launcher's own process holding only the scenario node
   (launch_graph.run_processes; the plant reports its stepping wall time in a result file);
-* floor: the same loop in one Python process without ROS (biped_control.control_loop.run),
+* floor: the same loop in one Python process without ROS (biped_control.run.control_loop.run),
 
 `--repeat` times each (the real-time factor counts the plant's stepping wall time, from its
 first step to the end; process start-up is not in it).  Then the tick latency in real-time
@@ -44,9 +44,9 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 from biped_control import control_loop  # noqa: E402
-from biped_control.graph_config import load_graph_config  # noqa: E402
-from biped_control.launch_graph import run_composed, run_processes  # noqa: E402
-from biped_control.synergy import Synergy  # noqa: E402
+from biped_control.run.graph_config import load_graph_config  # noqa: E402
+from biped_control.run.launch_graph import run_composed, run_processes  # noqa: E402
+from biped_control.synthesis.synergy import Synergy  # noqa: E402
 
 
 def _cfg(synergy: str, hz: float, seconds: float, **kw) -> dict:

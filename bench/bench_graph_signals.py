@@ -37,7 +37,7 @@ import time
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from biped_control.graph_config import load_graph_config, node_plan  # noqa: E402
+from biped_control.run.graph_config import load_graph_config, node_plan  # noqa: E402
 
 
 def launcher_try(domain: int, sig: int, wait: float) -> str | None:
@@ -48,7 +48,7 @@ def launcher_try(domain: int, sig: int, wait: float) -> str | None:
     cfg = Path(tempfile.mkdtemp()) / 'graph.yaml'
     cfg.write_text(yaml.safe_dump({'graph': g}))
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    p = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+    p = subprocess.Popen([sys.executable, '-m', 'biped_control.run.launch_graph', '--config',
                           str(cfg)], cwd=REPO, env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True)
     time.sleep(wait)

@@ -34,9 +34,10 @@ from scipy.optimize import root
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from biped_control.gait import KinematicProgram, load_gait  # noqa: E402
-from biped_control.model import BipedModel  # noqa: E402
-from biped_control.synergy import ETA, HalfStep, SolverOptions, solve_repeatability  # noqa: E402
+from biped_control.synthesis.gait import KinematicProgram, load_gait  # noqa: E402
+from biped_control.plant.model import BipedModel  # noqa: E402
+from biped_control.synthesis.synergy import (ETA, HalfStep, SolverOptions,  # noqa: E402
+                                             solve_repeatability)
 
 
 TARGETS = (1e-8, 1e-12)

@@ -17,7 +17,7 @@
 :class:`Synergy` holds the samples, the program's quintic Hermite segments
 (:meth:`Synergy.evaluate`: what the function generators play), the loads, the sensitivity
 matrices and the biped it was made for; docs/synergy_format.md gives the format.  Loading a
-file needs only NumPy: the solver that writes it (biped_control.synergy, eqs. 1-18) is not
+file needs only NumPy: the solver that writes it (synthesis.synergy, eqs. 1-18) is not
 imported.
 """
 
@@ -33,7 +33,7 @@ FORMAT_VERSION = 3
 #: Contact phase codes of the synergy's ``contact`` array (anchor foot, other foot): Fig. 5's
 #: phases a (heel), b (whole foot), c (toes), and no contact.
 #: 'flat' and 'sole' are both the whole-foot phase b; they differ in the analysis kinematics
-#: (biped_control.zmp.ZmpDynamics.place): the foot held flat, or the pelvis held level.
+#: (biped_control.synthesis.zmp.ZmpDynamics.place): the foot held flat, or the pelvis held level.
 CONTACT_CODES = {'heel': -1, 'flat': 0, 'toe': 1, 'swing': 2, 'sole': 3}
 
 CONTACT_NAMES = {v: k for k, v in CONTACT_CODES.items()}
@@ -44,7 +44,7 @@ class Synergy:
     """The complete nominal synergy over one period T (file format: docs/synergy_format.md).
 
     Arrays are sampled at ``t`` (n samples over [0, T)); coordinate order ``COORDS`` for phi,
-    ``EXTERNAL_ANGLES`` (biped_control.zmp) for beta.  ``series`` holds the Fourier
+    ``EXTERNAL_ANGLES`` (biped_control.synthesis.zmp) for beta.  ``series`` holds the Fourier
     coefficients of all 8 internal coordinates over T (a0 (8,), a (K, 8), b (K, 8)) so that each
     function generator can produce its phi_j(t) and two derivatives exactly and independently.
     """

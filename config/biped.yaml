@@ -1,5 +1,5 @@
 # biped_control: the one description of the mechanism of Fig. 3 (Vukobratovic & Stepanenko 1972).
-# The MuJoCo model (biped_control/model.py) and every analytic computation are built from this file.
+# The MuJoCo model (biped_control/plant/model.py) and every analytic computation are built from this file.
 #
 # Segment parameters: de Leva P (1996) Adjustments to Zatsiorsky-Seluyanov segment inertia
 #   parameters, J Biomech 29(9):1223-1230, Table 4, male column (copied from

@@ -1,10 +1,10 @@
 # biped_control: the kinematic algorithms (Fig. 4) and their ZMP laws (Figs. 2, 5, 6).
-# Read by biped_control/gait.py.  Times are in units of the half period T/2 where marked
+# Read by biped_control/synthesis/gait.py.  Times are in units of the half period T/2 where marked
 # "(T/2)"; T is the full period of the gait (one stride: both legs), as in the paper.
 #
 # The level gait comes from Winter's data (section gaits.level.biometric, biped_control/
 # biometric.py); the defaults below serve the footprint-path gaits (level_flat and the stairs,
-# biped_control/gait.py).
+# biped_control/synthesis/gait.py).
 #
 # Sources of the defaults:
 #  * step_length 0.55 m and period 1.0 s: adult normal walking, 'Nantes' lab normal stride
@@ -43,7 +43,7 @@ defaults: &defaults
 
 gaits:
   level:
-    # The legs from biometric data (biped_control/biometric.py, docs/gait.md): Winter's adult,
+    # The legs from biometric data (biped_control/synthesis/biometric.py, docs/gait.md): Winter's adult,
     # Appendix A subject (winterA1_derived_sagittal_angles_2pct.csv), on feet that roll over
     # the heel pad A and the toe pads B-C of config/biped.yaml (Figs. 5, 6).
     period: 0.987              # s, T0 = the data's own stride period

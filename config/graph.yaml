@@ -1,4 +1,4 @@
-# biped_control: the node graph of Fig. 18 as started by launch_graph (biped_control/launch_graph.py).
+# biped_control: the node graph of Fig. 18 as started by launch_graph (biped_control/run/launch_graph.py).
 graph:
   synergy_file: out/synergy/level/synergy.npz   # written by `bash .ci/main` (synthesize_gait)
   mode: composed            # composed: all nodes in one process; processes: one per node

@@ -4,7 +4,7 @@
 # Only what differs from a node's declared defaults (`ros2 run biped_control <executable>
 # --help` lists them), so `-p name:=value` after the file changes one value and nothing here
 # hides a default.  The values are those launch_graph gives config/graph.yaml's graph
-# (biped_control.launch_graph.node_plan), except that the plant walks until stopped
+# (biped_control.run.launch_graph.node_plan), except that the plant walks until stopped
 # (duration 0) and has no recorder to wait for.  No node runs on ROS sim time (use_sim_time
 # false, the default; docs/architecture.md, Timing).  The /**/ prefix matches a node in any
 # namespace.

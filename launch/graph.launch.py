@@ -15,7 +15,7 @@
 """The node graph of Fig. 18 for ros2 launch: ``ros2 launch biped_control graph.launch.py``.
 
 The same graph as ``launch_graph`` in processes mode, from the same node plan
-(:func:`biped_control.graph_config.node_plan`) and the same graph file: one node per process,
+(:func:`biped_control.run.graph_config.node_plan`) and the same graph file: one node per process,
 each with the parameters launch_graph gives it, and, when the graph file has a push, a gait
 change or ``bag: true``, the ``graph_scenario`` process (launch_graph's scenario and recorder
 nodes).  The plant ends when it reaches the duration (``exit_when_done``), and the launch
@@ -41,7 +41,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from biped_control.graph_config import load_graph_config, node_plan
+from biped_control.run.graph_config import load_graph_config, node_plan
 
 PACKAGE = 'biped_control'
 

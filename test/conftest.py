@@ -61,8 +61,8 @@ def level_synergies(tmp_path_factory):
     Returns {S: path}; S = 0.9 starts from S = 1's solution.  test_synergy checks them, the
     graph tests walk them (a gait_change goes from S = 1 to 0.9).
     """
-    from biped_control.model import BipedModel
-    from biped_control.synthesize import synthesize_gait
+    from biped_control.plant.model import BipedModel
+    from biped_control.synthesis.synthesize import synthesize_gait
 
     bm = BipedModel()
     folder = tmp_path_factory.mktemp('level')
@@ -79,9 +79,9 @@ def level_synergies(tmp_path_factory):
 @pytest.fixture(scope='session')
 def synergy_file(tmp_path_factory):
     """Synthesize a coarse level-gait synergy once per session; return its path."""
-    from biped_control.gait import KinematicProgram, load_gait
-    from biped_control.model import BipedModel
-    from biped_control.synergy import synthesize
+    from biped_control.synthesis.gait import KinematicProgram, load_gait
+    from biped_control.plant.model import BipedModel
+    from biped_control.synthesis.synergy import synthesize
 
     bm = BipedModel()
     syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat')), samples_per_half=60)
@@ -93,9 +93,9 @@ def synergy_file(tmp_path_factory):
 @pytest.fixture(scope='session')
 def synergy09_file(tmp_path_factory):
     """Synthesize a coarse level-gait synergy at S = 0.9 (a gait_command's target)."""
-    from biped_control.gait import KinematicProgram, load_gait
-    from biped_control.model import BipedModel
-    from biped_control.synergy import synthesize
+    from biped_control.synthesis.gait import KinematicProgram, load_gait
+    from biped_control.plant.model import BipedModel
+    from biped_control.synthesis.synergy import synthesize
 
     bm = BipedModel()
     syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat'), S=0.9),

@@ -30,9 +30,9 @@ from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import get_typestore, Stores
 import yaml
 
-from biped_control.model import COORDS
-from biped_control.plant import TRANSDUCER_ORDER
-from biped_control.recording import BagWriter, read_run, RECORDED
+from biped_control.plant.model import COORDS
+from biped_control.plant.simulation import TRANSDUCER_ORDER
+from biped_control.run.recording import BagWriter, read_run, RECORDED
 
 from test_recording import joint_state
 

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The kinematic algorithm from biometric data (biped_control.biometric), against Winter's data.
+"""The kinematic algorithm from biometric data (synthesis.biometric), against Winter's data.
 
 The references are things the code did not produce: Winter's adult curves (the shipped CSV,
 read here with numpy, not through the module's series), the foot geometry of
@@ -27,10 +27,10 @@ import math
 import numpy as np
 import pytest
 
-from biped_control.biometric import WINTER_FILE, BiometricProgram, compare_with_winter
-from biped_control.gait import load_gait
-from biped_control.model import BipedModel
-from biped_control.zmp import ZmpDynamics, moments_sum_formula
+from biped_control.synthesis.biometric import WINTER_FILE, BiometricProgram, compare_with_winter
+from biped_control.synthesis.gait import load_gait
+from biped_control.plant.model import BipedModel
+from biped_control.synthesis.zmp import ZmpDynamics, moments_sum_formula
 
 
 @pytest.fixture(scope='module')

@@ -12,15 +12,15 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of biped_control.compensation: eqs. 19-30 and a closed-loop check."""
+"""Tests of biped_control.blocks.compensation: eqs. 19-30 and a closed-loop check."""
 
 import numpy as np
 import pytest
 
-from biped_control import compensation as cp
-from biped_control.model import BipedModel, COORDS
-from biped_control.transducer import perturbation_directions, SUPPORT_BETAS
-from biped_control.zmp import ZmpDynamics
+from biped_control.blocks import compensation as cp
+from biped_control.plant.model import BipedModel, COORDS
+from biped_control.blocks.transducer import perturbation_directions, SUPPORT_BETAS
+from biped_control.synthesis.zmp import ZmpDynamics
 
 C0, C1, C2, TAU = 100.0, 20.0, 1.0, 0.05
 

@@ -12,17 +12,18 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The single-process loop of Fig. 18 (biped_control.control_loop) on the level gait."""
+"""The single-process loop of Fig. 18 (biped_control.run.control_loop) on the level gait."""
 
 import numpy as np
 import pytest
 
-from biped_control import compensation, program
-from biped_control import control_loop as cl
-from biped_control.model import BipedModel, COORDS
-from biped_control.plant import Plant
-from biped_control.servo import equivalent_input
-from biped_control.synergy import Synergy
+from biped_control.blocks import compensation
+from biped_control.blocks import program
+from biped_control.run import control_loop as cl
+from biped_control.plant.model import BipedModel, COORDS
+from biped_control.plant.simulation import Plant
+from biped_control.blocks.servo import equivalent_input
+from biped_control.synthesis.synergy import Synergy
 
 
 @pytest.fixture(scope='module')

@@ -34,7 +34,7 @@ N_EQUATIONS = 84
 N_FIGURES = 18
 
 _LINK = re.compile(r'\[([^\]]+)\]\(([^)\s]+)\)')
-_CODE_TARGET = re.compile(r'\.\./biped_control/(\w+)\.py')
+_CODE_TARGET = re.compile(r'\.\./biped_control/((?:\w+/)*\w+)\.py')
 _DOTTED = re.compile(r'[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*')
 _EQ = re.compile(r'\beqs?\.\s*(\d+)(?:\s*[-\u2013]\s*(\d+))?', re.IGNORECASE)
 _FIG = re.compile(r'\bfigs?\.\s*(\d+)(?:\s*[-\u2013]\s*(\d+))?', re.IGNORECASE)
@@ -51,7 +51,7 @@ def code_links(text: str) -> list[tuple[int, str, str]]:
         for label, target in _LINK.findall(line):
             m = _CODE_TARGET.fullmatch(target)
             if m:
-                out.append((lineno, label, m.group(1)))
+                out.append((lineno, label, m.group(1).replace('/', '.')))
     return out
 
 
@@ -80,10 +80,15 @@ def numbers(cells: list[str], pattern: re.Pattern) -> set[int]:
 
 
 def resolve(module: str, dotted: str) -> str | None:
-    """Return None if ``dotted`` resolves in biped_control.<module>, else the reason."""
+    """Return None if ``dotted`` resolves in biped_control.<module>, else the reason.
+
+    ``module`` is dotted below biped_control (``synthesis.zmp``); the link text starts with
+    its last part (``zmp.ZmpDynamics``).
+    """
     parts = dotted.split('.')
-    if parts[0] != module:
-        return f'link text starts with {parts[0]!r} but the link points at {module}.py'
+    leaf = module.rpartition('.')[2]
+    if parts[0] != leaf:
+        return f'link text starts with {parts[0]!r} but the link points at {leaf}.py'
     try:
         obj = importlib.import_module(f'biped_control.{module}')
     except Exception as exc:  # noqa: BLE001 - report any import failure with the name
@@ -141,10 +146,10 @@ def test_every_number_has_a_row(kind: str, pattern: re.Pattern, count: int) -> N
 def test_parsers_catch_rot() -> None:
     """Check that the checks themselves detect a broken name and a missing equation."""
     sample = ('| # | what | where | notes |\n|---|---|---|---|\n'
-              '| eq. 1 | x | [zmp.ZmpDynamics.no_such](../biped_control/zmp.py) | |\n'
-              '| eqs. 3-5 | y | [zmp.ZmpDynamics](../biped_control/zmp.py) | |\n')
+              '| eq. 1 | x | [zmp.ZmpDynamics.no_such](../biped_control/synthesis/zmp.py) | |\n'
+              '| eqs. 3-5 | y | [zmp.ZmpDynamics](../biped_control/synthesis/zmp.py) | |\n')
     (_, label, module), (_, label2, module2) = code_links(sample)
     assert "no attribute 'no_such'" in resolve(module, label)
     assert resolve(module2, label2) is None
-    assert 'points at zmp.py' in resolve('zmp', 'gait.KinematicProgram')
+    assert 'points at zmp.py' in resolve('synthesis.zmp', 'gait.KinematicProgram')
     assert numbers(first_cells(sample), _EQ) == {1, 3, 4, 5}

@@ -12,10 +12,10 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Unit tests of biped_control.gait: the kinematic algorithm (Figs. 2, 4, 5, 6; eq. 46).
+"""Unit tests of biped_control.synthesis.gait: the kinematic algorithm (Figs. 2, 4, 5, 6; eq. 46).
 
 The foot checks do not trust the synthesis: they run the joint program through the exact
-placement of biped_control.zmp (anchor sole fixed and flat, psi = theta = 0) and look at where
+placement of synthesis.zmp (anchor sole fixed and flat, psi = theta = 0) and look at where
 the other foot really is.  Half step k has its anchor on the left for even k; during its double
 support [0, t_ds] the other foot is the rear one (heel rising about its toe line B-C), during
 [t_ds, T/2] it swings to the next footprint.
@@ -33,11 +33,11 @@ import numpy as np
 import pytest
 import yaml
 
-from biped_control.gait import (GAIT_KINDS, KinematicProgram, leg_ik, lipm_periodic, load_gait,
-                                ZmpLaw)
-from biped_control.model import BipedModel, PROGRAM_JOINTS
+from biped_control.synthesis.gait import (GAIT_KINDS, KinematicProgram, leg_ik, lipm_periodic,
+                                          load_gait, ZmpLaw)
+from biped_control.plant.model import BipedModel, PROGRAM_JOINTS
 from biped_control.params import ConfigError, default_config_path
-from biped_control.zmp import ZmpDynamics
+from biped_control.synthesis.zmp import ZmpDynamics
 
 #: The programs under test: key -> (gait kind, S, T or None for the file's period).
 CASES = {

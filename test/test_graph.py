@@ -26,10 +26,10 @@ import time
 import numpy as np
 import pytest
 
-from biped_control.graph_config import load_graph_config
-from biped_control.launch_graph import run_composed
-from biped_control.recording import read_run, tracking
-from biped_control.synergy import Synergy
+from biped_control.run.graph_config import load_graph_config
+from biped_control.run.launch_graph import run_composed
+from biped_control.run.recording import read_run, tracking
+from biped_control.synthesis.synergy import Synergy
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -124,8 +124,8 @@ def test_ten_seconds_upright_and_on_the_program(level_file, tmp_path):
     assert base[-1, 0] - base[0, 0] > 5.0          # it walked forward (about 1 m/s)
     assert np.min(base[:, 2]) > 0.7                 # the pelvis never dropped
     # the measured ZMP (pad forces) follows the programmed law under the anchor foot
-    from biped_control.model import BipedModel
-    from biped_control.recording import zmp_tracking
+    from biped_control.plant.model import BipedModel
+    from biped_control.run.recording import zmp_tracking
     z = zmp_tracking(run, Synergy.load(level_file), BipedModel())
     assert z['median'] < 0.05 and z['p95'] < 0.2, z
 
@@ -158,7 +158,7 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
     path = tmp_path / 'graph.yaml'
     path.write_text(yaml.safe_dump(cfg))
     env = _child_env()        # the children's own domain: nothing reaches later tests
-    p = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+    p = subprocess.Popen([sys.executable, '-m', 'biped_control.run.launch_graph', '--config',
                           str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=env)
     try:
@@ -191,7 +191,7 @@ def test_a_stopped_node_is_reported_as_a_hang_not_a_success(level_file, tmp_path
     g['synergy_file'] = str(level_file)
     path = tmp_path / 'graph.yaml'
     path.write_text(yaml.safe_dump({'graph': g}))
-    p = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+    p = subprocess.Popen([sys.executable, '-m', 'biped_control.run.launch_graph', '--config',
                           str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=dict(_child_env(), PYTHONUNBUFFERED='1'))
     lines = []
@@ -238,7 +238,7 @@ def _step_boundary_after(t, synergy_file):
 
 def test_S_changed_while_walking(level_file, level09_file, tmp_path):
     """A gait command at t = 1.0 s: every generator switches at the next step boundary."""
-    from biped_control.run_summary import reference_program
+    from biped_control.run.summary import reference_program
     lib = level09_file
     T = Synergy.load(lib).period
     cfg = _cfg(level_file, tmp_path, duration=3.0, synergy_library=[str(lib)],
@@ -273,7 +273,7 @@ def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_
     g['synergy_file'] = str(level_file)
     path = tmp_path / 'graph.yaml'
     path.write_text(yaml.safe_dump({'graph': g}))
-    r = subprocess.run([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+    r = subprocess.run([sys.executable, '-m', 'biped_control.run.launch_graph', '--config',
                         str(path)], capture_output=True, text=True, timeout=300,
                        env=_child_env())
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
@@ -303,7 +303,7 @@ def test_ctrl_c_stops_every_process(level_file, tmp_path):
     g['synergy_file'] = str(level_file)
     path = tmp_path / 'graph.yaml'
     path.write_text(yaml.safe_dump({'graph': g}))
-    p = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_graph', '--config',
+    p = subprocess.Popen([sys.executable, '-m', 'biped_control.run.launch_graph', '--config',
                           str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=_child_env())
     try:
@@ -356,5 +356,5 @@ def test_sensor_delay_in_the_graph(level_file, tmp_path):
     np.testing.assert_array_equal(at(b, 0.006), at(a, 0.002))
     assert not np.array_equal(at(a, 0.002), at(a, 0.0))
     with pytest.raises(ValueError, match='sensor_delay'):
-        from biped_control.graph_config import check_graph
+        from biped_control.run.graph_config import check_graph
         check_graph(_cfg(level_file, tmp_path, sensor_delay=0.0015))

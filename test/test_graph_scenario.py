@@ -32,8 +32,8 @@ import pytest
 import yaml
 
 from biped_control.nodes.scenario import main as scenario_main
-from biped_control.model import COORDS
-from biped_control.recording import read_run
+from biped_control.plant.model import COORDS
+from biped_control.run.recording import read_run
 
 REPO = Path(__file__).resolve().parents[1]
 

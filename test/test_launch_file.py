@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from biped_control.graph_config import load_graph_config, node_plan
+from biped_control.run.graph_config import load_graph_config, node_plan
 
 launch = pytest.importorskip('launch')
 launch_ros = pytest.importorskip('launch_ros')

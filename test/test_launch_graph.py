@@ -17,9 +17,9 @@
 import pytest
 import yaml
 
-from biped_control.graph_config import load_graph_config, node_plan
-from biped_control.launch_graph import main
-from biped_control.model import COORDS
+from biped_control.run.graph_config import load_graph_config, node_plan
+from biped_control.run.launch_graph import main
+from biped_control.plant.model import COORDS
 from biped_control.params import ConfigError, default_config_path
 
 

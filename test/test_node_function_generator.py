@@ -25,7 +25,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from biped_control.model import COORDS
+from biped_control.plant.model import COORDS
 from biped_control.nodes.common import QOS_PROGRAM
 from biped_control.nodes.function_generator import FunctionGenerator
 
@@ -35,7 +35,7 @@ pytestmark = pytest.mark.ros
 @pytest.mark.parametrize('joint', ['l_knee', 'r_hip_pitch', 'trunk_pitch'])
 def test_program_matches_the_synergy_on_sim_time(rclpy_context, synergy_file, spin_until, joint):
     """With /clock at t = 1.3 s and t0 = 0.5 s the window is the synergy at t - t0."""
-    from biped_control.synergy import Synergy
+    from biped_control.synthesis.synergy import Synergy
     syn = Synergy.load(synergy_file)
     fg = FunctionGenerator(context=rclpy_context, parameter_overrides=[
         Parameter('synergy_file', value=str(synergy_file)), Parameter('joint', value=joint),

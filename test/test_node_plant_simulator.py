@@ -28,10 +28,10 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from biped_control.model import COORDS
+from biped_control.plant.model import COORDS
 from biped_control.nodes.common import QOS_CONTROL
 from biped_control.nodes.plant_simulator import PlantSimulator
-from biped_control.synergy import Synergy
+from biped_control.synthesis.synergy import Synergy
 
 pytestmark = pytest.mark.ros
 

@@ -24,14 +24,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from biped_control.model import COORDS
+from biped_control.plant.model import COORDS
 from biped_control.nodes.common import QOS_CONTROL, QOS_PROGRAM
 from biped_control.nodes.function_generator import FunctionGenerator
 from biped_control.nodes.joint_servo import JointServo
 from biped_control.nodes.load_feedforward import LoadFeedforward
-from biped_control.program import drive_servo_params, LoadProgram
-from biped_control.servo import equivalent_input, PneumaticServo, ServoParams
-from biped_control.synergy import Synergy
+from biped_control.blocks.program import drive_servo_params, LoadProgram
+from biped_control.blocks.servo import equivalent_input, PneumaticServo, ServoParams
+from biped_control.synthesis.synergy import Synergy
 
 pytestmark = pytest.mark.ros
 

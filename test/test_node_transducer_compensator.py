@@ -24,18 +24,18 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 
-from biped_control.compensation import GyroCompensation
-from biped_control.program import FunctionGenerators
-from biped_control.model import BipedModel, COORDS
+from biped_control.blocks.compensation import GyroCompensation
+from biped_control.blocks.program import FunctionGenerators
+from biped_control.plant.model import BipedModel, COORDS
 from biped_control.nodes import compensator, transducer_feedback
 from biped_control.nodes.common import QOS_CONTROL
 from biped_control.nodes.compensator import CompensatorNode
 from biped_control.nodes.programs import FEEDBACK_FIELDS
 from biped_control.nodes.transducer_feedback import TransducerFeedback
-from biped_control.synergy import Synergy
-from biped_control.transducer import (acceleration_sensitivities, forces_from_moments,
-                                      moments_from_forces, solve_increments)
-from biped_control.zmp import ZmpDynamics
+from biped_control.synthesis.synergy import Synergy
+from biped_control.blocks.transducer import (acceleration_sensitivities, forces_from_moments,
+                                             moments_from_forces, solve_increments)
+from biped_control.synthesis.zmp import ZmpDynamics
 
 pytestmark = pytest.mark.ros
 

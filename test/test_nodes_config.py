@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from biped_control.graph_config import load_graph_config, node_plan
+from biped_control.run.graph_config import load_graph_config, node_plan
 
 REPO = Path(__file__).resolve().parents[1]
 NODES_YAML = REPO / 'config' / 'nodes.yaml'

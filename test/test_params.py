@@ -13,7 +13,7 @@
 # limitations under the License.
 
 
-"""Unit tests of biped_control.params (the parameter file) and biped_control.model (MJCF)."""
+"""Unit tests of biped_control.params (the parameter file) and biped_control.plant.model (MJCF)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 import yaml
 
-from biped_control.model import BipedModel, COORDS, ROLL_JOINTS
+from biped_control.plant.model import BipedModel, COORDS, ROLL_JOINTS
 from biped_control.params import ConfigError, default_config_path, load_params, load_yaml
 
 PAIRED = ('foot', 'shank', 'thigh', 'upper_arm', 'forearm', 'hand')

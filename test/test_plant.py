@@ -12,16 +12,16 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The MuJoCo plant core (biped_control.plant): reset, contacts, sensors, push, determinism."""
+"""The MuJoCo plant core (plant.simulation): reset, contacts, sensors, push, determinism."""
 
 import math
 
 import numpy as np
 import pytest
 
-from biped_control.model import BipedModel, COORDS
-from biped_control.plant import Plant, TRANSDUCER_ORDER
-from biped_control.synergy import Synergy
+from biped_control.plant.model import BipedModel, COORDS
+from biped_control.plant.simulation import Plant, TRANSDUCER_ORDER
+from biped_control.synthesis.synergy import Synergy
 
 G = 9.81
 

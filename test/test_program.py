@@ -17,7 +17,7 @@
 import numpy as np
 import pytest
 
-from biped_control.program import ProgramWindow
+from biped_control.blocks.program import ProgramWindow
 
 
 def test_hermite_window_is_exact_for_cubics():

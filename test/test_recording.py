@@ -17,9 +17,9 @@
 import numpy as np
 from rosbags.typesys import get_typestore, Stores
 
-from biped_control.model import COORDS
-from biped_control.plant import TRANSDUCER_ORDER
-from biped_control.recording import BagWriter, read_run
+from biped_control.plant.model import COORDS
+from biped_control.plant.simulation import TRANSDUCER_ORDER
+from biped_control.run.recording import BagWriter, read_run
 
 TYPES = get_typestore(Stores.ROS2_JAZZY)
 JointState = TYPES.types['sensor_msgs/msg/JointState']

@@ -25,11 +25,11 @@ import numpy as np
 import pytest
 import yaml
 
-from biped_control import launch_graph
-from biped_control.graph_config import load_graph_config
-from biped_control.launch_graph import _switch_times, main, ProgressWatch
+from biped_control.run import launch_graph
+from biped_control.run.graph_config import load_graph_config
+from biped_control.run.launch_graph import _switch_times, main, ProgressWatch
 from biped_control.nodes.recorder import cdr_stamp_ns
-from biped_control.run_summary import run_folder
+from biped_control.run.summary import run_folder
 from biped_control.params import ConfigError, default_config_path, load_limits
 
 
@@ -217,7 +217,7 @@ def test_a_bag_with_a_stamp_before_0_stays_readable(tmp_path):
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from biped_control.recording import BagWriter, read_run
+    from biped_control.run.recording import BagWriter, read_run
     m = JointState(name=['a'], position=[1.0], velocity=[0.0], effort=[0.0])
     m.header.stamp.sec = -5
     bag = BagWriter(tmp_path / 'bag')

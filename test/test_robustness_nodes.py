@@ -36,7 +36,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from biped_control.model import COORDS
+from biped_control.plant.model import COORDS
 from biped_control.nodes.common import STORE_MAX, TickSequence, valid_stamp_ns
 from biped_control.nodes.compensator import CompensatorNode
 from biped_control.nodes.function_generator import FunctionGenerator
@@ -45,7 +45,7 @@ from biped_control.nodes.load_feedforward import LoadFeedforward
 from biped_control.nodes.plant_simulator import MAX_PENDING_PUSHES, PlantSimulator
 from biped_control.nodes.programs import FEEDBACK_FIELDS
 from biped_control.nodes.transducer_feedback import TransducerFeedback
-from biped_control.synergy import Synergy
+from biped_control.synthesis.synergy import Synergy
 
 pytestmark = pytest.mark.ros
 

@@ -17,10 +17,10 @@
 import numpy as np
 import pytest
 
-from biped_control.gait import KinematicProgram, load_gait
-from biped_control.model import BipedModel
-from biped_control.schedule import GaitSchedule
-from biped_control.synergy import synthesize
+from biped_control.synthesis.gait import KinematicProgram, load_gait
+from biped_control.plant.model import BipedModel
+from biped_control.blocks.schedule import GaitSchedule
+from biped_control.synthesis.synergy import synthesize
 
 
 @pytest.fixture(scope='module')

@@ -12,14 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of biped_control.servo: lag discretisation, saturation, equivalent input K_j."""
+"""Tests of biped_control.blocks.servo: lag discretisation, saturation, equivalent input K_j."""
 
 import math
 
 import numpy as np
 import pytest
 
-from biped_control.servo import equivalent_input, PneumaticServo, ServoParams
+from biped_control.blocks.servo import equivalent_input, PneumaticServo, ServoParams
 
 J_LEG = 2.5        # kg m^2, a swinging leg about the hip
 MGL = 45.0         # N m, its gravity moment (13 kg at 0.35 m)

@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from biped_control.gait import KinematicProgram, load_gait, make_program
-from biped_control.model import BipedModel, COORDS
-from biped_control.synergy import (CONTACT_NAMES, ETA, HalfStep, Synergy, SynthesisError,
-                                   synthesize)
-from biped_control.synthesize import fig7_case, synthesize_gait
-from biped_control.zmp import ZmpDynamics
+from biped_control.synthesis.gait import KinematicProgram, load_gait, make_program
+from biped_control.plant.model import BipedModel, COORDS
+from biped_control.synthesis.synergy import (CONTACT_NAMES, ETA, HalfStep, Synergy,
+                                             SynthesisError, synthesize)
+from biped_control.synthesis.synthesize import fig7_case, synthesize_gait
+from biped_control.synthesis.zmp import ZmpDynamics
 
 PSI, THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
 CASES = [('level', 1.0, None), ('level', 0.8, None), ('level', 1.2, None),

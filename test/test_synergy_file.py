@@ -23,8 +23,8 @@ import numpy as np
 import pytest
 import yaml
 
-from biped_control.launch_graph import main
-from biped_control.model import BipedModel
+from biped_control.run.launch_graph import main
+from biped_control.plant.model import BipedModel
 from biped_control.params import default_config_path, fingerprint
 from biped_control.synergy_file import FORMAT_VERSION, Synergy
 
@@ -33,7 +33,8 @@ def test_loading_needs_neither_the_solver_nor_scipy(synergy_file):
     """A fresh interpreter loads and plays a synergy without importing scipy or the solver."""
     code = ('import sys; from biped_control.synergy_file import Synergy; '
             f's = Synergy.load({str(synergy_file)!r}); s.evaluate(0.3, 2); '
-            "bad = [m for m in ('scipy', 'biped_control.synergy', 'biped_control.zmp') "
+            "bad = [m for m in ('scipy', 'biped_control.synthesis.synergy', "
+            "'biped_control.synthesis.zmp') "
             'if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)')
     r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                        timeout=60)

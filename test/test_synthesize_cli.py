@@ -24,15 +24,15 @@ import pytest
 import yaml
 
 from biped_control.params import default_config_path
-from biped_control.synergy import Synergy
+from biped_control.synthesis.synergy import Synergy
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _run(*args, timeout=300):
     env = dict(os.environ, MPLBACKEND='Agg')
-    return subprocess.run([sys.executable, '-m', 'biped_control.synthesize', *args], cwd=REPO,
-                          env=env, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run([sys.executable, '-m', 'biped_control.synthesis.synthesize', *args],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.mark.slow

@@ -12,14 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of biped_control.transducer: eqs. 35-39 and their consistency with the model."""
+"""Tests of biped_control.blocks.transducer: eqs. 35-39 and their consistency with the model."""
 
 import numpy as np
 import pytest
 
-from biped_control import transducer as td
-from biped_control.model import BipedModel, COORDS
-from biped_control.zmp import ZmpDynamics
+from biped_control.blocks import transducer as td
+from biped_control.plant.model import BipedModel, COORDS
+from biped_control.synthesis.zmp import ZmpDynamics
 
 D1, D2, S = 0.095, 0.12, 0.04
 C_MID = np.array([0.1, 0.35, 0.25, -0.05, 0.15, -0.1, 0.05, 0.03])
@@ -144,7 +144,7 @@ def test_transducer_path_recovers_a_model_perturbation(zd, anchor, betas):
 
 def test_measured_support_classifies_by_the_pad_forces():
     """One foot >= 1 N: single support on it; valid only with its three pads >= 10 N."""
-    from biped_control.transducer import measured_support
+    from biped_control.blocks.transducer import measured_support
     f = np.array([[300.0, 200.0, 100.0, 0.0, 0.0, 0.0],      # left alone, all loaded
                   [300.0, 5.0, 100.0, 0.0, 0.0, 0.5],        # left alone (0.5 N is no contact)
                   [100.0, 100.0, 100.0, 50.0, 0.0, 0.0],     # both

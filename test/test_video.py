@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from biped_control import video
-from biped_control.model import BipedModel, COORDS
+from biped_control.run import video
+from biped_control.plant.model import BipedModel, COORDS
 
 
 @pytest.fixture(scope='module')
@@ -78,9 +78,9 @@ def test_run_summary_gets_the_video(synergy_file, tmp_path) -> None:
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import get_typestore, Stores
 
-    from biped_control.run_summary import summarize
-    from biped_control.plant import TRANSDUCER_ORDER
-    from biped_control.recording import BagWriter, read_run
+    from biped_control.run.summary import summarize
+    from biped_control.plant.simulation import TRANSDUCER_ORDER
+    from biped_control.run.recording import BagWriter, read_run
 
     from test_recording import joint_state
 

@@ -12,14 +12,15 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of biped_control.zmp: placement, ground wrench, connection equations, loads, A and B."""
+"""Tests of synthesis.zmp: placement, ground wrench, connection equations, loads, A and B."""
 
 import mujoco
 import numpy as np
 import pytest
 
-from biped_control.model import BipedModel, COORDS, ROLL_JOINTS
-from biped_control.zmp import EXTERNAL_ANGLES, moments_sum_formula, STAR_COORDS, ZmpDynamics
+from biped_control.plant.model import BipedModel, COORDS, ROLL_JOINTS
+from biped_control.synthesis.zmp import (EXTERNAL_ANGLES, moments_sum_formula, STAR_COORDS,
+                                         ZmpDynamics)
 
 G0 = 9.81
 C_MID = np.array([0.1, 0.35, 0.25, -0.05, 0.15, -0.1, 0.05, 0.03])   # a mid-stance-like pose

@@ -12,7 +12,15 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The rclpy nodes of Fig. 18: thin adapters around the pure core."""
+"""The rclpy nodes of Fig. 18: thin adapters around the pure core.
+
+One module per node kind (function_generator, load_feedforward, joint_servo, plant_simulator,
+transducer_feedback, compensator; each a class plus ``main()`` for ``ros2 run``), plus the
+launcher's own scenario and recorder nodes.  A node declares and validates its parameters,
+checks and converts its messages, and calls blocks/ or plant/; what nodes share is in
+common.py (parameters, QoS, diagnostics, the tick join, main) and programs.py (the program
+clock, gait_command, the servo parameters); no node imports another.
+"""
 
 import os as _os
 import signal as _signal

@@ -35,7 +35,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
-from ..model import COORDS
+from ..plant.model import COORDS
 from ..stamps import split_ns, stamp_ns, stamp_seconds, valid_stamp_ns  # noqa: F401
 
 #: The control path (commands, states, feedback): reliable, so that lock-step loses nothing.
@@ -200,7 +200,7 @@ def load_synergy(path: str):
     """
     import numpy as np
 
-    from ..model import COORDS
+    from ..plant.model import COORDS
     from ..synergy_file import Synergy
     try:
         syn = Synergy.load(path)

@@ -16,11 +16,11 @@
 
 Each ``joint_states`` message is one control tick; at its gait time ``t - t0`` (clamped at 0)
 the node publishes the compensating moments dM of the 8 drives (COORDS order), computed by the
-reference loop's classes (biped_control.control_loop):
+reference loop's classes (biped_control.run.control_loop):
 
 * ``mode = gyro``: :meth:`GyroCompensation.moments` (eqs. 19-30) with the measured joint
   angles and rates and the anchor foot's tipping from the newest ``imu`` (trunk orientation,
-  gyro in the IMU site frame, as :meth:`biped_control.plant.Plant.imu`);
+  gyro in the IMU site frame, as :meth:`biped_control.plant.simulation.Plant.imu`);
 * ``mode = transducer``: the newest ``transducer_feedback`` (dpsi'', dtheta'' of eqs. 37-39)
   through eq. 30, :meth:`Compensator.moments_from_increments` with ``gain = -1`` (the moments
   that cancel the measured increments), as :class:`TransducerCompensation` does; zero while
@@ -57,9 +57,9 @@ from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from sensor_msgs.msg import Imu, JointState
 
-from ..compensation import CompensationParams, GyroCompensation
-from ..program import FunctionGenerators
-from ..model import COORDS
+from ..blocks.compensation import CompensationParams, GyroCompensation
+from ..blocks.program import FunctionGenerators
+from ..plant.model import COORDS
 from .common import (BipedNode, check_joint_states, count_sequence, load_synergy,
                      ParameterSpec, QOS_CONTROL, RATE_LIMIT, run_node, stamp_ns, stamp_seconds,
                      TickJoin, TickSequence, valid_stamp_ns, VALUE_LIMIT)

@@ -35,7 +35,7 @@ from __future__ import annotations
 from geometry_msgs.msg import Vector3Stamped
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..model import COORDS
+from ..plant.model import COORDS
 from .common import (BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, QOS_PROGRAM,
                      run_node, stamp_msg)
 from .programs import (grid_start, knots_ns, make_schedule, ns_duration, PROGRAM_PARAMS,

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""joint_servo: one pneumatic phi_j-servo of Fig. 18 (biped_control.servo.PneumaticServo).
+"""joint_servo: one pneumatic phi_j-servo of Fig. 18 (biped_control.blocks.servo.PneumaticServo).
 
 Input: the position command u = phi_j(t) + K_j(t) — the function generator's program plus the
 equivalent input of the load feedforward — and the compensating moment dM_j of the
@@ -39,9 +39,9 @@ import math
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..model import COORDS
-from ..program import ProgramWindow
-from ..servo import PneumaticServo, ServoParams
+from ..plant.model import COORDS
+from ..blocks.program import ProgramWindow
+from ..blocks.servo import PneumaticServo, ServoParams
 from .common import (BipedNode, bounded, load_synergy, ParameterSpec,
                      POSITION_LIMIT, QOS_CONTROL, QOS_PROGRAM, RATE_LIMIT, run_node, stamp_ns,
                      STORE_HORIZON_NS, TickJoin, valid_stamp_ns, VALUE_LIMIT)
@@ -139,7 +139,7 @@ class JointServo(BipedNode):
         self.params = ServoParams(kp=float(bank.kp[k]), kd=float(bank.kd[k]),
                                   tau_a=self.p['tau_a'], tau_max=float(bank.tau_max[k]))
         # the valve starts at the nominal load of the first tick, as the plant is reset onto the
-        # synergy (biped_control.plant.Plant.reset_from_synergy) with the drives at those loads
+        # synergy (plant.simulation.Plant.reset_from_synergy) with the drives at those loads
         self.servo = PneumaticServo(self.params, torque0=float(syn.loads[0, k]))
         self.k = k
         self.programs = WindowStore()

@@ -18,9 +18,9 @@
 possible to solve the servo loads F_Lj(t) analytically, assuming that the system obeys the
 algorithm.  Transforming the F_Lj(t) in the equivalent input signal K_j(t) is accomplished and
 the result is superimposed upon the signal phi_j(t)."  The loads come from the synergy file
-(inverse dynamics along the program, biped_control.zmp.ZmpDynamics.joint_loads); the transform
-is the exact inverse of the servo model (biped_control.servo.equivalent_input) with the same
-servo parameters as the joint servos (biped_control.program.drive_servo_params).
+(inverse dynamics along the program, synthesis.zmp.ZmpDynamics.joint_loads); the transform
+is the exact inverse of the servo model (biped_control.blocks.servo.equivalent_input) with the same
+servo parameters as the joint servos (biped_control.blocks.program.drive_servo_params).
 
 Topic: ``feedforward`` (trajectory_msgs/JointTrajectory, QOS_PROGRAM): joint_names = the 8
 drives (model.COORDS); per point, positions = K_j [rad], velocities = K_j' [rad/s] (by
@@ -34,9 +34,9 @@ from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..model import COORDS
-from ..program import LoadProgram
-from ..servo import equivalent_input
+from ..plant.model import COORDS
+from ..blocks.program import LoadProgram
+from ..blocks.servo import equivalent_input
 from .common import BipedNode, load_synergy, QOS_CONTROL, QOS_PROGRAM, run_node, stamp_msg
 from .programs import (grid_start, knots_ns, make_schedule, ns_duration, PROGRAM_PARAMS,
                        ProgramClock, SERVO_PARAMS, servo_bank, switch_to, window_rule)

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""plant_simulator: the MuJoCo biped of Fig. 18 (biped_control.plant.Plant) as a node.
+"""plant_simulator: the MuJoCo biped of Fig. 18 (biped_control.plant.simulation.Plant) as a node.
 
 The plant starts in the synergy's pose at phase 0 (Plant.reset_from_synergy) and advances
 ``control_period / timestep`` physics steps per control tick, holding the drive torques over
@@ -74,8 +74,8 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 
-from ..model import BipedModel, COORDS
-from ..plant import Plant, TRANSDUCER_ORDER
+from ..plant.model import BipedModel, COORDS
+from ..plant.simulation import Plant, TRANSDUCER_ORDER
 from ..params import load_limits
 from .common import (BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, run_node,
                      stamp_msg, STORE_HORIZON_NS, valid_stamp_ns)

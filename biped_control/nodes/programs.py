@@ -34,8 +34,8 @@ import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from ..program import drive_servo_params
-from ..schedule import GaitSchedule
+from ..blocks.program import drive_servo_params
+from ..blocks.schedule import GaitSchedule
 from ..stamps import split_ns, valid_stamp_ns
 from .common import load_synergy, ParameterSpec, QOS_CONTROL
 

@@ -22,7 +22,7 @@ import struct
 
 from rclpy.node import Node
 
-from ..recording import BagWriter, RECORDED, STAMPED
+from ..run.recording import BagWriter, RECORDED, STAMPED
 from .common import QOS_RECORD
 
 

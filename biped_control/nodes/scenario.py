@@ -31,7 +31,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from ..graph_config import GAIT_FOLLOWERS, load_graph_config, node_plan
+from ..run.graph_config import GAIT_FOLLOWERS, load_graph_config, node_plan
 from ..params import ConfigError
 from ..stamps import split_ns
 from .common import make_executor, QOS_CONTROL, spin_until

@@ -19,21 +19,21 @@ as the function generators hold the first pose before the gait starts) the syner
 anchor foot and the nominal point p of the ZMP law (relative to the anchor's sole point N).
 From the tick's ``foot_forces`` of that foot's three pads (F_Az, F_Bz, F_Cz):
 
-* ``M_x, M_y``: eq. 35 about p (:func:`biped_control.transducer.moments_from_forces`), pads
+* ``M_x, M_y``: eq. 35 about p (:func:`biped_control.blocks.transducer.moments_from_forces`), pads
   at their nominal positions in the foot frame: A (-d1, 0), B (d2, s), C (d2, -s).  The other
   foot's three pads count too, placed at that foot's nominal sole point of the synergy (flat,
   unyawed): in single support their forces vanish and this is eq. 35 of the anchor foot
   alone; in double support the ZMP law's point lies between the feet (up to 0.4 m from the
   anchor's N at heel strike), where the anchor's forces alone would give no meaningful
-  moment.  This is what :class:`biped_control.compensation.TransducerCompensation` does with
+  moment.  This is what :class:`biped_control.blocks.compensation.TransducerCompensation` does with
   the measured pad positions (the topic contract carries only the six forces);
 * ``dM_x, dM_y``: the increments against the nominal regime
-  (:func:`biped_control.transducer.increments`); the nominal forces are those of the
+  (:func:`biped_control.blocks.transducer.increments`); the nominal forces are those of the
   synergy's ground reaction, ``alpha`` of the weight on the anchor and the rest on the other
   foot, with the resultant at p, so the nominal moments about p vanish and ``dM = M``
   ("in the nominal regime reduce to zero");
 * ``dpsi'', dtheta''``: eqs. 37-39 with Delta_1 corrected
-  (:func:`biped_control.transducer.solve_increments`) and the 2x2 coefficients precomputed
+  (:func:`biped_control.blocks.transducer.solve_increments`) and the 2x2 coefficients precomputed
   along the synergy by :class:`TransducerCompensation` (about the ZMP law);
 * whether all three pads of the anchor carry at least ``threshold`` N (the method holds only
   then; an unloaded pad is reported in the diagnostics, e.g. "B unloaded").
@@ -54,14 +54,14 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
 
-from ..compensation import CompensationParams, TransducerCompensation
-from ..program import FunctionGenerators
-from ..model import BipedModel, SIDES
-from ..plant import TRANSDUCER_ORDER
+from ..blocks.compensation import CompensationParams, TransducerCompensation
+from ..blocks.program import FunctionGenerators
+from ..plant.model import BipedModel, SIDES
+from ..plant.simulation import TRANSDUCER_ORDER
 from ..synergy_file import Synergy
-from ..zmp import ZmpDynamics
-from ..transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
-                          moments_from_forces, solve_increments, unloaded_transducers)
+from ..synthesis.zmp import ZmpDynamics
+from ..blocks.transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
+                                 moments_from_forces, solve_increments, unloaded_transducers)
 from .common import (BipedNode, check_joint_states, count_sequence,
                      load_synergy, ParameterSpec, QOS_CONTROL, run_node, stamp_ns,
                      stamp_seconds, TickJoin, TickSequence, valid_stamp_ns, VALUE_LIMIT)
@@ -85,7 +85,7 @@ def other_sole_offsets(syn: Synergy, bm: BipedModel) -> np.ndarray:
     """Return (n, 3): the non-anchor foot's sole point N relative to the anchor's, per sample.
 
     From the synergy's pose with the anchor flat at ``anchor_pos``
-    (:meth:`biped_control.zmp.ZmpDynamics.place`).
+    (:meth:`biped_control.synthesis.zmp.ZmpDynamics.place`).
     """
     zd = ZmpDynamics(bm)
     out = np.zeros((len(syn.t), 3))
@@ -122,7 +122,7 @@ class TransducerFeedback(BipedNode):
 
     A ``gait_command`` (geometry_msgs/Vector3Stamped: S, T) switches the nominal regime to
     another synergy of ``synergy_library`` at the step boundary where the function generators
-    switch (biped_control.schedule.GaitSchedule), by the larger share of the blend
+    switch (biped_control.blocks.schedule.GaitSchedule), by the larger share of the blend
     (programs.dominant).
     """
 

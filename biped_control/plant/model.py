@@ -43,7 +43,7 @@ import math
 import mujoco
 import numpy as np
 
-from .params import BipedParams, load_params
+from ..params import BipedParams, load_params
 
 #: The six joints driven by the function generators of Fig. 18 (ankle, knee, hip of each leg).
 PROGRAM_JOINTS = ('l_ankle_pitch', 'l_knee', 'l_hip_pitch',

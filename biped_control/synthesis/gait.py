@@ -15,7 +15,7 @@
 """The kinematic algorithm: the prescribed leg synergy and its ZMP law (Figs. 2, 4, 5, 6; eq. 46).
 
 This module reads the gaits of config/gait.yaml (:func:`load_gait`) and builds their programs
-(:func:`make_program`).  Level walking comes from biometric data (biped_control.biometric); the
+(:func:`make_program`).  Level walking comes from biometric data (synthesis.biometric); the
 footprint-path synthesis below serves the stairs, which have no measured curves, and
 ``level_flat``, the former level gait on flat feet that the node graph walks for now.
 
@@ -66,11 +66,11 @@ from typing import Mapping
 import mujoco
 import numpy as np
 
-from .model import BipedModel, PROGRAM_JOINTS
-from .params import ConfigError, default_config_path, get, load_yaml
+from ..plant.model import BipedModel, PROGRAM_JOINTS
+from ..params import ConfigError, default_config_path, get, load_yaml
 
 GAIT_KINDS = ('level', 'level_flat', 'upstairs', 'downstairs')
-_DATA = Path(__file__).resolve().parent / 'data'
+_DATA = Path(__file__).resolve().parent.parent / 'data'
 
 
 @dataclass(frozen=True)

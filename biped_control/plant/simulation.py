@@ -19,12 +19,12 @@ biped with its ground contacts at the transducer pads, the roll parallelogram's 
 constraints and the joint limits), advanced by ``mj_step``.
 
 Actuation
-    The 8 drive torques come in the order of :data:`biped_control.model.COORDS`; each goes to
+    The 8 drive torques come in the order of :data:`biped_control.plant.model.COORDS`; each goes to
     the motor actuator of the same name (gear 1, unlimited), the frontal drive theta to the
     actuator ``frontal`` on the master joint ``l_hip_roll``.  With the equality constraints
     holding all four roll joints equal to theta, the torque on the master is the generalized
     force of theta, i.e. the sum of the four roll-joint torques, which is how
-    :meth:`biped_control.zmp.ZmpDynamics.joint_loads` defines the frontal load.
+    :meth:`biped_control.synthesis.zmp.ZmpDynamics.joint_loads` defines the frontal load.
 
 Sensors (Fig. 18: the joint transducers, the three pressure transducers per foot of Fig. 9, the
 gyroscope of the first compensation method)
@@ -59,8 +59,8 @@ import mujoco
 import numpy as np
 
 from .model import BipedModel, COORDS, SIDES, TRANSDUCERS
-from .synergy_file import CONTACT_NAMES
-from .zmp import ZmpDynamics
+from ..synergy_file import CONTACT_NAMES
+from ..synthesis.zmp import ZmpDynamics
 
 #: Order of the six transducer forces: left foot A, B, C, then right foot A, B, C (Fig. 9).
 TRANSDUCER_ORDER = tuple(f'{sd}_{nm}' for sd in SIDES for nm in TRANSDUCERS)
@@ -157,10 +157,10 @@ class Plant:
         """Put the biped in the synergy's pose and motion at phase ``t`` (time restarts at 0).
 
         The internal coordinates are ``phi(t)``, ``phi'(t)`` of the function generators
-        (:meth:`biped_control.synergy.Synergy.evaluate`); the floating base follows from the
+        (:meth:`synthesis.synergy.Synergy.evaluate`); the floating base follows from the
         anchor foot on the ground in its contact phase at ``t`` (flat with its sole point N at
         the synergy's ``anchor_pos``, or rolling on its heel or toe pads:
-        :meth:`biped_control.zmp.ZmpDynamics.place`, the analysis kinematics under which the
+        :meth:`synthesis.zmp.ZmpDynamics.place`, the analysis kinematics under which the
         synergy was computed).  Beyond the first period the footprints move on
         by one stride per period.  The pad spheres of radius r have their centres r above the
         sole, so with the sole on the ground they touch it; with ``settle`` the whole biped is

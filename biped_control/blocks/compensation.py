@@ -14,7 +14,7 @@
 
 """The compensating-moment block of Fig. 18: eqs. 19-30 (the second compensation method).
 
-The external synergy beta (absolute angles, :data:`biped_control.zmp.EXTERNAL_ANGLES`) is
+The external synergy beta (absolute angles, :data:`biped_control.synthesis.zmp.EXTERNAL_ANGLES`) is
 driven towards the ideal one beta° only through the internal synergy phi* (eq. 25
 ``beta = B phi* + const``).  Chain: the deviation criterion J (eq. 19) -> the accelerations
 beta''(t1) that zero J after tau (eq. 24) -> the internal accelerations phi*'' = B^-1 beta''
@@ -47,9 +47,9 @@ from typing import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .model import BipedModel, COORDS, SIDES
+from ..plant.model import BipedModel, COORDS, SIDES
 from .program import _periodic_interp, FunctionGenerators
-from .synergy_file import Synergy
+from ..synergy_file import Synergy
 from .transducer import (acceleration_sensitivities, all_loaded, LOAD_THRESHOLD,
                          perturbation_directions, SAGITTAL_BETAS, solve_increments)
 
@@ -188,7 +188,7 @@ class Compensator:
         The two acceleration increments (dpsi'', dtheta'') measured by the transducers (eqs.
         35-39; "there exist only two increment types", footnote) are written as the external
         increment ``d(beta'') = B (dpsi'' d_sag + dtheta'' d_front)`` (every angle of psi and
-        ``betas`` moves by dpsi'', :func:`biped_control.transducer.perturbation_directions`),
+        ``betas`` moves by dpsi'', :func:`blocks.transducer.perturbation_directions`),
         and eq. 30 gives ``dM = gain A(t) B^-1 d(beta'')``.  The default ``gain = -1`` returns
         the moments that cancel the measured increments; ``gain = +1`` the ones producing them.
         Needs the biped's 10 x 10 ``B`` (EXTERNAL_ANGLES); ``betas`` must match the set used
@@ -218,7 +218,7 @@ class CompensationParams:
 
     ``c0 = w^2``, ``c1 = 2 zeta w``, ``c2 = 1`` with the defaults (``w = 2 pi 0.5 Hz``,
     ``zeta = 0.8``): the deviation decays like a second-order system of about ``w`` (derived
-    in biped_control.compensation).
+    in biped_control.blocks.compensation).
     ``deviations`` selects what enters the measured beta of eq. 25: ``'both'`` (eq. 25 as
     written: the measured joint angles and the anchor foot's tipping xi_s, xi_f from the
     gyroscope; eq. 30 then asks the drives for a tipping acceleration no drive has, and the
@@ -249,7 +249,7 @@ class CompensationParams:
 
 
 class GyroCompensation:
-    """The compensating block with the gyroscope: eqs. 19-30 (biped_control.compensation).
+    """The compensating block with the gyroscope: eqs. 19-30 (biped_control.blocks.compensation).
 
     Measured external angles (eq. 25): ``beta = B_a phi*`` with ``phi* = (phi, xi_s, xi_f)``,
     the measured joint angles ``phi`` and the anchor foot's tipping ``xi`` derived from the IMU:
@@ -320,12 +320,12 @@ class TransducerCompensation:
 
     The moment increments ``(dM_x, dM_y)`` are the moments of the measured vertical pad forces
     about the nominal ZMP: eq. 35 with the reference point moved to the ZMP law, whose nominal
-    moments vanish (as in :func:`biped_control.transducer.increments`), written with the
+    moments vanish (as in :func:`biped_control.blocks.transducer.increments`), written with the
     measured pad positions ``M_x = sum (y_k - p_y) F_k``, ``M_y = -sum (x_k - p_x) F_k``; the
     ZMP ``p`` is placed relative to
     the measured sole point N of the anchor foot as the synergy places it relative to
     ``anchor_pos``; both feet's pads count, so double support is included.  Eqs. 38-39 (Delta_1
-    corrected, :func:`biped_control.transducer.solve_increments`) with the partial derivatives
+    corrected, :func:`blocks.transducer.solve_increments`) with the partial derivatives
     precomputed along the synergy (:func:`acceleration_sensitivities` about the nominal ZMP)
     give ``(dpsi'', dtheta'')``, and :meth:`Compensator.moments_from_increments` the moments
     that cancel them (``gain = -1`` of that method, times ``params.gain``).  Valid only while
@@ -334,7 +334,7 @@ class TransducerCompensation:
 
     def __init__(self, syn: Synergy, bm: BipedModel, params: CompensationParams | None = None):
         """Precompute the 2 x 2 matrices of eq. 39 at every synergy sample."""
-        from .zmp import ZmpDynamics
+        from ..synthesis.zmp import ZmpDynamics
         self.syn, self.bm = syn, bm
         self.p = params if params is not None else CompensationParams()
         self.T = syn.period

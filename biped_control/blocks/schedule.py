@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from .gait import smoothstep
+from ..synthesis.gait import smoothstep
 
 
 class GaitSchedule:

@@ -18,13 +18,13 @@ Geometry (Fig. 9, config ``transducers``)
     Three vertical force transducers under the supporting foot, positions relative to the
     nominal point N of the resultant (the sole site ``{l,r}_sole``): A at ``(-d1, 0)`` (heel),
     B at ``(+d2, +s)``, C at ``(+d2, -s)`` (forefoot, B on the left).  Force arrays are ordered
-    ``(F_Az, F_Bz, F_Cz)`` along their last axis (:data:`biped_control.model.TRANSDUCERS`).
+    ``(F_Az, F_Bz, F_Cz)`` along their last axis (:data:`biped_control.plant.model.TRANSDUCERS`).
 
 Sign convention
     ``(M_x, M_y)`` is the moment about the reference point of the vertical ground reaction on
     the foot, right-handed world frame (x forward, y left, z up): ``M_x = sum y_k F_k``,
     ``M_y = -sum x_k F_k``.  At N this is eq. 35 exactly as printed, and it is the convention of
-    :meth:`biped_control.zmp.ZmpDynamics.zmp_moments` (the moment of the required ground
+    :meth:`biped_control.synthesis.zmp.ZmpDynamics.zmp_moments` (the moment of the required ground
     reaction), so the measured increments can be compared with the model directly.  Horizontal
     forces act in the sole plane and have no horizontal moment about a point of that plane, so
     the three vertical forces give the complete (M_x, M_y) of the ground reaction.
@@ -58,7 +58,7 @@ Which beta_i (Fig. 3 vs this model)
     while its model has five leg angles; the assumption "the increments of all accelerations of
     the elements in one plane are equal" means, with the foot flat and the internal
     coordinates as programmed, a rigid rotation of everything above the supporting ankle.
-    Here beta_i are the external angles of :data:`biped_control.zmp.EXTERNAL_ANGLES`, and
+    Here beta_i are the external angles of :data:`biped_control.synthesis.zmp.EXTERNAL_ANGLES`, and
     ``dM/dbeta_k''`` is the partial derivative with the other external angles held:
     ``dM/dbeta'' = (dM/dphi'') B^-1`` (eq. 25/26).  With the default set :data:`SAGITTAL_BETAS`
     (all sagittal angles but the anchor foot and the trunk) ``dpsi'' + sum_i dbeta_i''`` is the
@@ -77,8 +77,8 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .model import COORDS, TRANSDUCERS
-from .zmp import EXTERNAL_ANGLES, STAR_COORDS, ZmpDynamics
+from ..plant.model import COORDS, TRANSDUCERS
+from ..synthesis.zmp import EXTERNAL_ANGLES, STAR_COORDS, ZmpDynamics
 
 #: Rigid sagittal rotation above the supporting ankle (default set of beta_i, with psi).
 SAGITTAL_BETAS = ('anchor_shank_pitch', 'anchor_thigh_pitch', 'pelvis_pitch',

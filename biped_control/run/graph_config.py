@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import COORDS
-from .params import ConfigError, get, load_yaml
+from ..plant.model import COORDS
+from ..params import ConfigError, get, load_yaml
 
 LEG_AND_TRUNK = COORDS   # one function generator and one servo per drive
 
@@ -55,7 +55,7 @@ def _unknown_keys(d: dict, allowed, where: str) -> None:
 
 def load_graph_config(path: str | None) -> dict:
     """Read and validate the graph file; errors name the key."""
-    from .params import default_config_path
+    from ..params import default_config_path
     p = Path(path) if path else default_config_path('graph.yaml')
     data = load_yaml(p)
     try:
@@ -180,9 +180,9 @@ def check_graph(cfg: dict) -> None:
     """
     import mujoco
 
-    from .model import BipedModel
-    from .nodes.common import load_synergy
-    from .params import load_limits
+    from ..plant.model import BipedModel
+    from ..nodes.common import load_synergy
+    from ..params import load_limits
     syns = [load_synergy(cfg['synergy_file'])] + [load_synergy(p)
                                                   for p in cfg['synergy_library']]
     bm = BipedModel()

@@ -23,7 +23,7 @@
 * :func:`make_servo_params` / :func:`drive_servo_params` — the servo parameters of the 8
   drives from a bandwidth and each drive's reflected inertia (the diagonal of the sensitivity
   matrix A of eq. 28, geometric mean over the period), so that the servos, the load
-  feedforward and the in-process reference loop (biped_control.control_loop) share one model.
+  feedforward and the in-process reference loop (biped_control.run.control_loop) share one model.
 """
 
 from __future__ import annotations
@@ -33,9 +33,9 @@ from typing import Sequence
 
 import numpy as np
 
-from .model import COORDS
+from ..plant.model import COORDS
 from .servo import equivalent_input, ServoParams
-from .synergy_file import Synergy
+from ..synergy_file import Synergy
 
 _N8 = len(COORDS)
 
@@ -226,7 +226,7 @@ class FunctionGenerators:
 class LoadFeedforward:
     """The signal generator of Fig. 18: F_Lj(t) -> K_j(t) (servo.equivalent_input).
 
-    The loads and their rates come from :class:`biped_control.program.LoadProgram` (linear,
+    The loads and their rates come from :class:`biped_control.blocks.program.LoadProgram` (linear,
     periodic), as in the load_feedforward node.
     """
 

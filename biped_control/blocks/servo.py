@@ -46,7 +46,7 @@ Servo model (one joint; every parameter may also be a numpy array for a bank of 
 Equivalent input ("estimation of the nonlinear transfer function", Fig. 18 text)
     If the servo tracks the program exactly (``phi = phi_j``) and must deliver the nominal load
     ``F_L(t)`` (the drive torque computed from the kinematic-dynamic algorithm,
-    :meth:`biped_control.zmp.ZmpDynamics.joint_loads`), the lag equation with ``tau = F_L`` gives
+    :meth:`synthesis.zmp.ZmpDynamics.joint_loads`), the lag equation with ``tau = F_L`` gives
     ``tau_cmd = F_L + tau_a F_L'``; solving the valve law for ``u - phi_j`` gives exactly
 
         ``K = (F_L + tau_a F_L' + kd phi_j' - dM) / kp``

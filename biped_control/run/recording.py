@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .stamps import stamp_seconds
+from ..stamps import stamp_seconds
 
 #: The topics a run records, with their ROS 2 message types.  Not joint_commands: the torques
 #: applied over a tick are the effort of the next joint_states, and recording the 8 commands
@@ -195,7 +195,7 @@ def measured_zmp(run: dict, bm) -> dict:
     """Return the measured ZMP (CoP of the six pad forces) and the loaded pads, per tick.
 
     The pad positions come from the model's kinematics at the recorded base pose and joint
-    angles (biped_control.model: roll joints = theta).
+    angles (biped_control.plant.model: roll joints = theta).
     """
     import mujoco
     m, d = bm.model, mujoco.MjData(bm.model)
@@ -231,7 +231,7 @@ def zmp_tracking(run: dict, syn, bm) -> dict:
     z = measured_zmp(run, bm)
     d1 = float(bm.params.transducers.d1)
     n, T, ns = len(z['zmp']), syn.period, len(syn.t)
-    from .transducer import measured_support
+    from ..blocks.transducer import measured_support
     ms = measured_support(run['forces'][:n])
     single, valid = ms['single'], ms['valid']
     err = np.full(n, np.nan)
@@ -303,7 +303,7 @@ def zmp_plot(run: dict, syn, bm, folder: Path, window: float = 1.2, panels: int 
 def tracking(run: dict, syn) -> dict:
     """Return the RMS joint error (deg) of a run against the program, per drive.
 
-    ``syn`` is a Synergy or a biped_control.schedule.GaitSchedule (S, T changed on the way).
+    ``syn`` is a Synergy or a biped_control.blocks.schedule.GaitSchedule (S, T changed on the way).
     """
     q_ref = syn.evaluate(run['t'])
     if isinstance(q_ref, tuple):
@@ -317,7 +317,7 @@ def run_plots(run: dict, syn, folder: Path) -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    from .model import COORDS
+    from ..plant.model import COORDS
     tr = tracking(run, syn)
     fig, ax = plt.subplots(2, 4, figsize=(15, 6), sharex=True)
     for k, a in enumerate(ax.flat):

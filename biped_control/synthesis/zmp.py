@@ -21,7 +21,7 @@ Analysis kinematics
     During a half step one foot, the *anchor* (``'l'`` or ``'r'``), stands flat on the ground
     and does not move: its sole site (the nominal point N of Fig. 9) is at ``anchor_pos``, its
     frame is aligned with the world frame, and the site's velocity and acceleration are zero.
-    Given the 8 internal coordinates of :data:`biped_control.model.COORDS` and their first and
+    Given the 8 internal coordinates of :data:`plant.model.COORDS` and their first and
     second time derivatives, the floating base (the free joint ``root``) is then determined:
     :meth:`ZmpDynamics.place` computes its pose, velocity and acceleration.
 
@@ -70,7 +70,7 @@ from typing import Callable, Sequence
 import mujoco
 import numpy as np
 
-from .model import BipedModel, COORDS, ROLL_JOINTS, SIDES
+from ..plant.model import BipedModel, COORDS, ROLL_JOINTS, SIDES
 
 #: The perturbed coordinates phi* of eq. 25: the 8 internal coordinates, then the two small
 #: rotations of the anchor foot about the world y axis (xi_s, sagittal tipping) and the world x

@@ -16,7 +16,7 @@
 
 Python API: :func:`synthesize_gait` (one gait), :func:`largest_plausible_S` (Fig. 7's T = 2 s
 case), :func:`st_map` (the analogue of Fig. 10).  Command line: ``ros2 run biped_control
-synthesize_gait --help`` (or ``python -m biped_control.synthesize``).
+synthesize_gait --help`` (or ``python -m biped_control.synthesis.synthesize``).
 """
 
 from __future__ import annotations
@@ -31,10 +31,10 @@ import time
 import numpy as np
 
 from .gait import GAIT_KINDS, load_gait, make_program
-from .model import BipedModel, COORDS
-from .params import ConfigError, load_params
+from ..plant.model import BipedModel, COORDS
+from ..params import ConfigError, load_params
 from .synergy import SolverOptions, Synergy, SynthesisError, synthesize
-from . import plots
+from ..run import plots
 
 _PSI, _THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
 

@@ -47,7 +47,7 @@ beta_d(t) = S beta°_d(t / T) (eq. 46).  This module builds that algorithm for l
    correction, so that the ankle keeps the data's angle.  The support exchange is then made
    exact by inverse kinematics (:meth:`BiometricProgram._build_joints`).  No dynamics enters:
    the upper body's compensating motion is computed afterwards from the ZMP equations
-   (biped_control.synergy).
+   (biped_control.synthesis.synergy).
 
 The program (``legs_all``) is the Fourier series of the resulting joint angles over the period;
 the ZMP law of the half step (:class:`RollingZmpLaw`) puts the ZMP at the support point of each
@@ -67,10 +67,10 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .gait import LegProgram, leg_ik, smoothstep
-from .model import BipedModel
-from .params import ConfigError, get
+from ..plant.model import BipedModel
+from ..params import ConfigError, get
 
-_DATA = Path(__file__).resolve().parent / 'data'
+_DATA = Path(__file__).resolve().parent.parent / 'data'
 WINTER_FILE = _DATA / 'winterA1_derived_sagittal_angles_2pct.csv'
 #: Winter's subject (the data file's source line): stance, as a fraction of the stride.
 WINTER_STANCE = 0.594
@@ -212,7 +212,7 @@ class RollingFoot:
 class BiometricProgram(LegProgram):
     """The prescribed leg synergy beta_d(t; S, T) of level walking from biometric data.
 
-    Same interface as :class:`biped_control.gait.KinematicProgram`.  Time t runs from the left
+    Same interface as :class:`synthesis.gait.KinematicProgram`.  Time t runs from the left
     heel strike; half step k covers [k T/2, (k+1) T/2), its anchor (the front foot, which lands
     at its start) is the left foot for even k.  Positions in the leg plane are relative to the
     left footprint's ankle joint (flat foot) unless said otherwise.

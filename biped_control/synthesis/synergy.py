@@ -14,9 +14,9 @@
 
 """The dynamic algorithm: the computed synergy of the upper body (eqs. 1-18, Fig. 7).
 
-Given the prescribed leg synergy and its ZMP law (biped_control.gait), the compensating
+Given the prescribed leg synergy and its ZMP law (biped_control.synthesis.gait), the compensating
 coordinates psi (trunk pitch) and theta (frontal tilt) obey the equations of dynamic connections
-(eq. 1; eqs. 12-13 in the paper's expanded form; biped_control.zmp from the MuJoCo model):
+(eq. 1; eqs. 12-13 in the paper's expanded form; synthesis.zmp from the MuJoCo model):
 M_x = M_y = 0 about the prescribed ZMP, which gives psi'' and theta'' from the state
 
     Y = (theta, psi, theta', psi')                        (the order of eq. 14)
@@ -50,9 +50,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .gait import KinematicProgram
-from .model import BipedModel, COORDS
-from .params import fingerprint
-from .synergy_file import CONTACT_CODES, CONTACT_NAMES, FORMAT_VERSION, Synergy  # noqa: F401
+from ..plant.model import BipedModel, COORDS
+from ..params import fingerprint
+from ..synergy_file import CONTACT_CODES, CONTACT_NAMES, FORMAT_VERSION, Synergy  # noqa: F401
 from .zmp import EXTERNAL_ANGLES, ZmpDynamics
 
 ETA = np.diag([-1.0, 1.0, -1.0, 1.0])
@@ -307,12 +307,12 @@ def playback_zmp_error(syn: Synergy, prog, bm: BipedModel, rate: float = 1000.0)
     """Return how far the ZMP of the program as played back lies from the law (metres).
 
     The function generators play ``Synergy.evaluate`` through the gait schedule
-    (biped_control.schedule.GaitSchedule, the nodes' own path); here it is evaluated on a grid
+    (blocks.schedule.GaitSchedule, the nodes' own path); here it is evaluated on a grid
     of ``rate`` Hz, offset by half a grid step from the stored samples, over one period, and
     the ZMP of the model in that motion (the anchor in its contact phase) is compared with the
     prescribed law of ``prog``.  Returns the median, 99th percentile and maximum distance.
     """
-    from .schedule import GaitSchedule
+    from ..blocks.schedule import GaitSchedule
     T = syn.period
     t = (np.arange(int(round(T * rate))) + 0.5) / rate
     q, dq, ddq = GaitSchedule(syn).evaluate(t)

@@ -24,7 +24,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .model import BipedModel, COORDS  # noqa: E402
+from ..plant.model import BipedModel, COORDS  # noqa: E402
 
 _PSI, _THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
 
@@ -98,7 +98,7 @@ def joint_programs(syn, prog, path: Path) -> None:
 
     The legends give r and the mean-removed RMS of the summary's comparison with Winter.
     """
-    from .biometric import winter_curves
+    from ..synthesis.biometric import winter_curves
     t = syn.t / syn.period
     fig, ax = plt.subplots(2, 3, figsize=(13, 6.5))
     names = [('l_hip_pitch', 'hip'), ('l_knee', 'knee'), ('l_ankle_pitch', 'ankle')]
@@ -145,7 +145,7 @@ def zmp_on_foot(syn, bm: BipedModel, path: Path) -> None:
     with the heel pad A and the toe line B-C of the foot and the rear foot's toe line; the
     background marks the phases: double support, heel (a), whole foot (b), toes (c).
     """
-    from .synergy_file import CONTACT_CODES
+    from ..synergy_file import CONTACT_CODES
     n = len(syn.t)
     h = n // 2
     tt = syn.t[:h] / syn.period * 100

@@ -15,7 +15,7 @@
 """Pictures of a recorded walk: a video rendered by MuJoCo off-screen, the biped in the bag.
 
 The biped is posed at each frame from the recorded base pose and joint angles (the bag's
-``base_pose`` and ``joint_states``, :func:`biped_control.recording.read_run`).  ``walk.gif``
+``base_pose`` and ``joint_states``, :func:`biped_control.run.recording.read_run`).  ``walk.gif``
 in the run folder sees it from its side with a camera that follows the pelvis; the OpenGL
 context is EGL unless ``MUJOCO_GL`` names another backend (``osmesa``, ``glfw``), and without
 one the run says so and goes on.  The bag gets the biped as visualization_msgs/MarkerArray on

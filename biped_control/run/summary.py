@@ -14,7 +14,7 @@
 
 """The run folder of launch_graph: its name, summary.json, and the figures of the recorded run.
 
-:func:`summarize` reads the bag back (biped_control.recording) and adds the tracking error,
+:func:`summarize` reads the bag back (biped_control.run.recording) and adds the tracking error,
 the ZMP figures by measured contact and the pictures to the run's result;
 :func:`write_summary` writes ``summary.json`` whatever the end of the run.
 """
@@ -27,22 +27,22 @@ import time
 
 import numpy as np
 
-from .model import COORDS
-from .params import ConfigError
-from .synergy_file import Synergy
+from ..plant.model import COORDS
+from ..params import ConfigError
+from ..synergy_file import Synergy
 
 
 def reference_program(cfg: dict):
     """Return the program the run should have followed: the synergy, or its schedule.
 
     With a gait change the schedule switches at the step boundary after the command's stamp,
-    as every generator does (biped_control.schedule.GaitSchedule.request).
+    as every generator does (biped_control.blocks.schedule.GaitSchedule.request).
     """
     syn = Synergy.load(cfg['synergy_file'])
     gc = cfg.get('gait_change')
     if not gc:
         return syn
-    from .schedule import GaitSchedule
+    from ..blocks.schedule import GaitSchedule
     sch = GaitSchedule(syn, 0.0)
     new = [s for s in (Synergy.load(p) for p in cfg['synergy_library'])
            if abs(s.meta['S'] - gc['S']) < 1e-6 and abs(s.meta['T'] - gc['T']) < 1e-6]
@@ -53,7 +53,7 @@ def reference_program(cfg: dict):
 
 def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
     """Add the tracking error and the ZMP figures of the recorded run to ``res``; plot them."""
-    from .model import BipedModel
+    from ..plant.model import BipedModel
     from .recording import (measured_zmp, read_run, run_plots, tracking, zmp_plot,
                             zmp_tracking)
     ref = reference_program(cfg)

@@ -15,19 +15,19 @@
 """The control computer of Fig. 18 in one process, without ROS: the reference loop.
 
 Blocks of Fig. 18 and their code
-    * function generators: ``phi_j(t)`` = :meth:`biped_control.synergy.Synergy.evaluate`, the
+    * function generators: ``phi_j(t)`` = :meth:`synthesis.synergy.Synergy.evaluate`, the
       Fourier series of the synergy, periodic in T
-      (:class:`biped_control.program.FunctionGenerators`).
+      (:class:`biped_control.blocks.program.FunctionGenerators`).
     * "proper signal generator": the equivalent input ``K_j(t)`` of the nominal servo loads
-      ``F_Lj(t)`` (:class:`biped_control.program.LoadFeedforward`,
-      :func:`biped_control.servo.equivalent_input`), superimposed on ``phi_j(t)``.
-    * phi_j servos: one :class:`biped_control.servo.PneumaticServo` per drive (six leg joints,
+      ``F_Lj(t)`` (:class:`biped_control.blocks.program.LoadFeedforward`,
+      :func:`biped_control.blocks.servo.equivalent_input`), superimposed on ``phi_j(t)``.
+    * phi_j servos: one :class:`blocks.servo.PneumaticServo` per drive (six leg joints,
       psi, theta), position command ``u = phi_j + K_j``, compensating moment ``dM_j`` added to
-      the valve demand; gains from :func:`biped_control.program.make_servo_params`.
-    * the plant: :class:`biped_control.plant.Plant` (MuJoCo).
-    * the compensating block (optional): :class:`biped_control.compensation.GyroCompensation`
+      the valve demand; gains from :func:`biped_control.blocks.program.make_servo_params`.
+    * the plant: :class:`biped_control.plant.simulation.Plant` (MuJoCo).
+    * the compensating block (optional): :class:`blocks.compensation.GyroCompensation`
       (eqs. 19-30 with the gyroscope and the joint transducers) or
-      :class:`biped_control.compensation.TransducerCompensation` (eqs. 35-39 with the pad
+      :class:`biped_control.blocks.compensation.TransducerCompensation` (eqs. 35-39 with the pad
       forces, then eq. 30).
 
 Timing
@@ -54,13 +54,13 @@ from typing import Sequence
 
 import numpy as np
 
-from .compensation import CompensationParams, GyroCompensation, TransducerCompensation
-from .model import BipedModel, COORDS, SIDES
-from .plant import Plant
-from .program import FunctionGenerators, LoadFeedforward, make_servo_params
-from .servo import PneumaticServo, ServoParams
-from .synergy_file import Synergy
-from .transducer import all_loaded, LOAD_THRESHOLD, measured_support
+from ..blocks.compensation import CompensationParams, GyroCompensation, TransducerCompensation
+from ..plant.model import BipedModel, COORDS, SIDES
+from ..plant.simulation import Plant
+from ..blocks.program import FunctionGenerators, LoadFeedforward, make_servo_params
+from ..blocks.servo import PneumaticServo, ServoParams
+from ..synergy_file import Synergy
+from ..blocks.transducer import all_loaded, LOAD_THRESHOLD, measured_support
 
 #: Compensation modes of :func:`run` ('auto': the transducer path while the anchor foot's three
 #: pads are loaded, the gyro path otherwise, as the compensator node does).
@@ -84,7 +84,7 @@ def _footprint_law(law_rel: np.ndarray, code: int, pads: np.ndarray, sole: np.nd
 
     The footprint is the anchor foot's flat pose on the ground: its heading is the foot's yaw,
     its point N is placed from the contact the program prescribes (contact ``code``,
-    :data:`biped_control.synergy.CONTACT_CODES`): the heel pad A (d1 behind N) while the foot
+    :data:`synthesis.synergy.CONTACT_CODES`): the heel pad A (d1 behind N) while the foot
     rolls on its heel, the middle of the toe pads B, C (d2 ahead of N) while it rolls on its
     toes, the sole point itself otherwise.  (The pad's rolling, r times the foot pitch, is
     neglected: under 4 mm.)

@@ -36,10 +36,10 @@ import sys
 import time
 
 from .graph_config import check_graph, load_graph_config, node_plan, STALL_TIMEOUT_S
-from .model import COORDS
-from .params import ConfigError
-from .run_summary import run_folder, summarize, write_summary
-from .synergy_file import Synergy
+from ..plant.model import COORDS
+from ..params import ConfigError
+from .summary import run_folder, summarize, write_summary
+from ..synergy_file import Synergy
 
 #: Wall time (s) the graph may take to its plant's first tick (or four stall_timeouts, if
 #: longer): 18 processes take 10 s to start on 2 busy cores.
@@ -79,10 +79,10 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from .nodes.common import make_executor
-    from .nodes.plant_simulator import UNSTABLE_STATUS
-    from .nodes.recorder import make_recorder
-    from .nodes.scenario import make_scenario
+    from ..nodes.common import make_executor
+    from ..nodes.plant_simulator import UNSTABLE_STATUS
+    from ..nodes.recorder import make_recorder
+    from ..nodes.scenario import make_scenario
     procs = []
     env = dict(os.environ)
     # no node renders: without MUJOCO_GL, `import mujoco` probes for GLFW by running
@@ -257,9 +257,9 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
     from rclpy.parameter import Parameter
     from rclpy.task import Future
 
-    from .nodes.common import make_executor, spin_until
-    from .nodes.recorder import make_recorder
-    from .nodes.scenario import make_scenario
+    from ..nodes.common import make_executor, spin_until
+    from ..nodes.recorder import make_recorder
+    from ..nodes.scenario import make_scenario
     rclpy.init()
     nodes = []
     try:
