@@ -29,7 +29,7 @@ ROS = ('rclpy', 'rosidl', 'builtin_interfaces', 'std_msgs', 'sensor_msgs', 'geom
 
 
 def imports(path: Path) -> set[str]:
-    """Return the modules a file imports (relative ones resolved under biped_control)."""
+    """Return the modules a file imports, relative ones resolved under biped_control."""
     mod = path.relative_to(PKG.parent).with_suffix('').parts
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
