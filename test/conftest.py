@@ -56,10 +56,10 @@ def rclpy_context() -> Iterator[object]:
 
 @pytest.fixture(scope='session')
 def level_synergies(tmp_path_factory):
-    """Synthesize the shipped level gait once per session: S = 1 and S = 0.9 (full resolution).
+    """Synthesize the shipped level gait once per session: S = 1 (full resolution) and S = 0.9.
 
-    Returns {S: path}; S = 0.9 starts from S = 1's solution.  test_synergy checks them, the
-    graph tests walk them (a gait_change goes from S = 1 to 0.9).
+    Returns {S: path}; S = 0.9 starts from S = 1's solution; the
+    graph tests walk them (a gait_change goes from S = 1 to 0.9); test_synergy checks S = 1.
     """
     from biped_control.plant.model import BipedModel
     from biped_control.synthesis.synthesize import synthesize_gait
@@ -70,7 +70,8 @@ def level_synergies(tmp_path_factory):
     syn, _ = synthesize_gait(bm, 'level', 1.0)
     out[1.0] = folder / 'level.npz'
     syn.save(out[1.0])
-    syn09, _ = synthesize_gait(bm, 'level', 0.9, y0=syn.meta['Y0'])
+    # the gait change's target: 100 samples per half step (quick), which is all it needs
+    syn09, _ = synthesize_gait(bm, 'level', 0.9, y0=syn.meta['Y0'], quick=True)
     out[0.9] = folder / 'level_S0.9.npz'
     syn09.save(out[0.9])
     return out

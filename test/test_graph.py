@@ -358,3 +358,32 @@ def test_sensor_delay_in_the_graph(level_file, tmp_path):
     with pytest.raises(ValueError, match='sensor_delay'):
         from biped_control.run.graph_config import check_graph
         check_graph(_cfg(level_file, tmp_path, sensor_delay=0.0015))
+
+
+def test_the_graph_reproduces_the_reference_loop_tick_for_tick(level_file, tmp_path):
+    """Composed lock-step graph against run.control_loop.run, the same Fig. 18 in one process.
+
+    Same synergy, gains, compensation path (the shipped transducer path) and plant: the joint
+    states agree tick by tick.  They differ only by how the program reaches the servos (the
+    graph's servos interpolate the published windows, the loop evaluates the synergy), far
+    less than a change of the servo gains moves them.
+    """
+    from biped_control.run import control_loop
+    cfg = _cfg(level_file, tmp_path, duration=2.0)
+    res, run = _run(cfg, tmp_path / 'bag')
+    syn = Synergy.load(level_file)
+    ref = control_loop.run(syn, 2.0, control_dt=cfg['control_period'],
+                           compensation=cfg['compensation'], bandwidth_hz=cfg['bandwidth_hz'],
+                           frontal_bandwidth_hz=cfg['frontal_bandwidth_hz'])
+    assert not res['fallen'] and not ref['fallen']
+    n = len(ref['t'])
+    assert len(run['t']) >= n
+    np.testing.assert_allclose(run['t'][:n], ref['t'], atol=1e-9)
+    d = np.degrees(np.abs(np.asarray(run['q'][:n]) - ref['q']))
+    other = control_loop.run(syn, 2.0, control_dt=cfg['control_period'],
+                             compensation=cfg['compensation'],
+                             bandwidth_hz=cfg['bandwidth_hz'] * 1.1,
+                             frontal_bandwidth_hz=cfg['frontal_bandwidth_hz'])
+    d_other = np.degrees(np.abs(other['q'] - ref['q']))
+    print('graph vs loop max', d.max(), 'p99', np.percentile(d, 99), 'gains +10 %', d_other.max())
+    assert d.max() < 0.1 * d_other.max(), (d.max(), d_other.max())

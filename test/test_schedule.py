@@ -17,18 +17,14 @@
 import numpy as np
 import pytest
 
-from biped_control.synthesis.gait import KinematicProgram, load_gait
-from biped_control.plant.model import BipedModel
 from biped_control.blocks.schedule import GaitSchedule
-from biped_control.synthesis.synergy import synthesize
+from biped_control.synergy_file import Synergy
 
 
 @pytest.fixture(scope='module')
-def pair():
-    """Synthesize coarse level synergies at S = 1 and S = 0.9."""
-    bm = BipedModel()
-    return [synthesize(bm, KinematicProgram(bm, load_gait('level_flat'), S=S),
-                       samples_per_half=60)[0] for S in (1.0, 0.9)]
+def pair(synergy_file, synergy09_file):
+    """Return the session's coarse level synergies at S = 1 and S = 0.9 (conftest)."""
+    return [Synergy.load(synergy_file), Synergy.load(synergy09_file)]
 
 
 def test_switch_at_the_next_step_boundary_and_smooth(pair):

@@ -38,24 +38,25 @@ def _run(*args, timeout=300):
 @pytest.mark.slow
 def test_one_gait_and_a_small_map(tmp_path):
     """One gait and a one-point map write the documented files and exit 0."""
-    r = _run('--gait', 'upstairs', '--out', str(tmp_path), '--map', '--map-S', '1.0:1.0:1',
+    # level_flat: the cheapest gait to synthesize (each gait's figures: test_synergy.py)
+    r = _run('--gait', 'level_flat', '--out', str(tmp_path), '--map', '--map-S', '1.0:1.0:1',
              '--map-T', '1.0:1.0:1')
     assert r.returncode == 0, r.stderr
     for f in ('synergy.npz', 'summary.json', 'phase_plane.png', 'zmp_path.png', 'joints.png',
               'zmp_on_foot.png'):
-        assert (tmp_path / 'upstairs' / f).stat().st_size > 0, f
-    s = json.loads((tmp_path / 'upstairs' / 'summary.json').read_text())
+        assert (tmp_path / 'level_flat' / f).stat().st_size > 0, f
+    s = json.loads((tmp_path / 'level_flat' / 'summary.json').read_text())
     assert s['solver']['J'] < 1e-8 and s['plausible']
     # the figures the summary promises: the played-back program's ZMP, Winter's comparison
     assert s['playback_zmp_error_m']['max'] < 1e-3
     assert {'hip', 'knee', 'ankle', 'midstance_knee_deg'} <= set(s['winter'])
-    syn = Synergy.load(tmp_path / 'upstairs' / 'synergy.npz')
-    assert syn.meta['gait'] == 'upstairs' and syn.phi.shape[1] == 8
+    syn = Synergy.load(tmp_path / 'level_flat' / 'synergy.npz')
+    assert syn.meta['gait'] == 'level_flat' and syn.phi.shape[1] == 8
     recs = json.loads((tmp_path / 'map' / 'map.json').read_text())
     assert len(recs) == 1 and recs[0]['plausible']
     assert (tmp_path / 'map' / 'st_map.png').stat().st_size > 0
     idx = json.loads((tmp_path / 'index.json').read_text())
-    assert 'upstairs' in idx and idx['map']['points'] == 1
+    assert 'level_flat' in idx and idx['map']['points'] == 1
 
 
 @pytest.mark.parametrize('edit, key', [

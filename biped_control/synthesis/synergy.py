@@ -69,6 +69,10 @@ class SolverOptions:
     """Parameters of the repeatability solver (eqs. 5, 8, 9)."""
 
     j_star: float = 0.2          #: switch from the gradient method to the local one below J*
+    #: try the damped local method (eq. 9) first, from the start point, and fall back to the
+    #: gradient method (eq. 5) then the local one only if it stalls: the text after eq. 9
+    #: allows the local method far from the solution while J decreases strictly monotonically
+    local_first: bool = True
     j_tol: float = 1e-10         #: stop when J < j_tol
     max_gradient: int = 30       #: iterations of eq. 5 at most, then eq. 9 regardless
     max_newton: int = 40         #: iterations of eq. 9
@@ -202,13 +206,34 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
     one integration.  Eq. 5's step length is adapted: the step that would zero J if J were
     linear along -grad J, halved until J decreases.
 
+    With ``opts.local_first`` the local method runs first, from ``y0``; only if it stalls
+    does the solver start again from ``y0`` in the paper's order, gradient method first (the
+    report counts every integration of both, and its history says which order solved it).
+
     Returns (Y^0, SolveReport).  Raises SynthesisError when no solution is reached.
     """
     o = hs.opts
     t0 = time.perf_counter()
     count0 = hs.count
-    y = np.zeros(4) if y0 is None else np.asarray(y0, dtype=float).copy()
     hist = []
+    if o.local_first:
+        try:
+            y, ng, nn, J = _solve(hs, y0, 0, hist)
+        except SynthesisError as exc:
+            hist.append((f'local first stalled ({exc}): gradient first', None))
+            y, ng, nn, J = _solve(hs, y0, o.max_gradient, hist)
+    else:
+        y, ng, nn, J = _solve(hs, y0, o.max_gradient, hist)
+    rep = SolveReport(J=J, gradient_iterations=ng, newton_iterations=nn,
+                      integrations=hs.count - count0, wall_time=time.perf_counter() - t0,
+                      history=hist)
+    return y, rep
+
+
+def _solve(hs: HalfStep, y0, max_gradient: int, hist: list) -> tuple:
+    """Run eq. 5 (at most ``max_gradient`` iterations) then eqs. 8-9; return (Y0, ng, nn, J)."""
+    o = hs.opts
+    y = np.zeros(4) if y0 is None else np.asarray(y0, dtype=float).copy()
     flip = np.array([1.0, -1.0, 1.0, -1.0])
 
     def evaluate(yy, rtol=None):
@@ -230,7 +255,7 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
     D = None
     eps = 1.0
     # eq. 5: the gradient method with grad J of eq. 16 (= D_r^T r / J, D_r = dr/dY^0)
-    while J >= o.j_star and ng < o.max_gradient:
+    while J >= o.j_star and ng < max_gradient:
         D, _ = hs.sensitivity(y, yT)
         Dr = np.eye(4) - ETA @ D
         grad = Dr.T @ r / J
@@ -287,10 +312,7 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
         hist.append(('newton', J))
     if J >= o.j_tol and J > 1e-8:
         raise SynthesisError(f'the local method did not converge (J = {J:.3g})')
-    rep = SolveReport(J=J, gradient_iterations=ng, newton_iterations=nn,
-                      integrations=hs.count - count0, wall_time=time.perf_counter() - t0,
-                      history=hist)
-    return y, rep
+    return y, ng, nn, J
 
 
 # ---------------------------------------------------------------------------------------------
