@@ -219,3 +219,141 @@ def _extent(xs, ys):
 def amplitude(x: np.ndarray) -> float:
     """Return half the peak-to-peak excursion, in degrees."""
     return 0.5 * math.degrees(float(np.max(x) - np.min(x)))
+
+
+def stability_region(model, path: Path, title: str = '', safety: float = 0.5,
+                     n: int = 401) -> None:
+    """Plot Figs. 13-14 for a Fig. 12 model (biped_control.stability.EquivalentModel).
+
+    Left: E_p(xi) - E_p(0) with the critical angles xi* and the barriers E_p* - E_p(0) of both
+    sides (Fig. 14), and the kinetic energy margin E_k1 <= E_p* - E_p1 of eq. 73 at one angle
+    (Fig. 13).  Right: the closed admissible region |xi'| <= sqrt(2 (E_p* - E_p)/J_0) of eq. 74
+    in the (xi, xi') plane (shaded), the dashed line where the margin falls to ``safety`` (the
+    "stability margin coefficient": compensation engaged beyond it) and, dotted, the exact
+    boundary of the model with its landings on the other edge (``rule='impacts'``).
+    """
+    xp, xn = model.critical_angle(1), model.critical_angle(-1)
+    span = 1.4 * max(abs(xp), abs(xn), 1e-3)
+    xi = np.linspace(-span, span, n)
+    ep = model.potential_energy(xi) - model.upright_energy
+    fig, ax = plt.subplots(1, 2, figsize=(13, 4.8))
+    a = ax[0]
+    field = any(model.accel) or model.moment
+    a.plot(np.degrees(xi), ep, 'k-', lw=1.5, label='E_p(xi) - E_p(0) (eqs. 68-69' + (
+        ', with the frozen inertial field)' if field else ')'))
+    for s, x, c in ((1, xp, 'tab:red'), (-1, xn, 'tab:blue')):
+        b = model.barrier(s)
+        a.axvline(np.degrees(x), color=c, ls=':', lw=1)
+        a.axhline(b, color=c, ls=':', lw=1,
+                  label=f"xi* = {np.degrees(x):+.2f} deg, E_p* - E_p(0) = {b:.3f} J "
+                        f"({'xi > 0' if s > 0 else 'xi < 0'})")
+    x1 = 0.5 * xp
+    e1 = float(model.potential_energy(x1) - model.upright_energy)
+    a.annotate('', xy=(np.degrees(x1), model.barrier(1)), xytext=(np.degrees(x1), e1),
+               arrowprops=dict(arrowstyle='<->', color='tab:green'))
+    a.text(np.degrees(x1), 0.5 * (e1 + model.barrier(1)), 'E_k1 <= E_p* - E_p1 (eq. 73)  ',
+           color='tab:green', fontsize=8, va='center', ha='right')
+    a.set_xlabel('xi [deg]')
+    a.set_ylabel('J')
+    a.set_title('Fig. 14: potential energy against the perturbation xi')
+    a.legend(fontsize=7, loc='lower right')
+    a.grid(alpha=0.3)
+    a = ax[1]
+    rate = model.critical_rate(xi)
+    ok = np.isfinite(rate)
+    a.fill_between(np.degrees(xi[ok]), -np.degrees(rate[ok]), np.degrees(rate[ok]),
+                   color='tab:green', alpha=0.25, label='admissible (eqs. 72-74)')
+    a.plot(np.degrees(xi[ok]), np.degrees(rate[ok]), 'g-', lw=1)
+    a.plot(np.degrees(xi[ok]), -np.degrees(rate[ok]), 'g-', lw=1)
+    vmax = 1.4 * float(np.nanmax(rate)) if np.any(ok) else 1.0
+    X, V = np.meshgrid(xi, np.linspace(-vmax, vmax, 241))
+    mu_p = model.margin(X, V, 'paper')
+    a.contour(np.degrees(X), np.degrees(V), np.where(np.isfinite(mu_p), mu_p, -1.0), [safety],
+              colors='k', linestyles='--', linewidths=1)
+    a.plot([], [], 'k--', lw=1, label=f'margin coefficient {safety:g} (compensation beyond)')
+    mu_i = model.margin(X, V, 'impacts')
+    a.contourf(np.degrees(X), np.degrees(V), (mu_i >= 0).astype(float), [0.5, 1.5],
+               colors='none', hatches=['....'])
+    a.contour(np.degrees(X), np.degrees(V), np.where(np.isfinite(mu_i), mu_i, -1.0), [0.0],
+              colors='tab:purple', linestyles=':', linewidths=1.2)
+    a.plot([], [], ':', color='tab:purple', lw=1.2,
+           label='exact region with the landings (dotted)')
+    a.set_xlim(np.degrees(-span), np.degrees(span))
+    a.set_xlabel('xi [deg]')
+    a.set_ylabel("xi' [deg/s]")
+    a.set_title('Fig. 13: stability margin in the phase plane')
+    a.legend(fontsize=7, loc='upper right')
+    a.grid(alpha=0.3)
+    fig.suptitle(title + f'\nFig. 12 model: m = {model.mass:.1f} kg, J = {model.inertia:.2f} '
+                 f'kg m^2, l2 = {model.l2:.3f} m, alpha = {np.degrees(model.alpha):.1f} deg, '
+                 f'edges l1 = {model.l1[0]:.3f} / {model.l1[1]:.3f} m', fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def stability_map(xi0, xi_dot0, stable, codes, path: Path, title: str = '',
+                  model=None) -> None:
+    """Plot the result of Fig. 17: the outcome of eq. 82 from each initial state (xi0, xi0').
+
+    ``stable``, ``codes``: (len(xi0), len(xi_dot0)) from biped_control.stability.stability_map
+    (codes index stability.OUTCOMES).  With ``model`` (the Fig. 12 model frozen at the same
+    instant) its admissible region of eq. 74 is drawn over the map for comparison.
+    """
+    from matplotlib.colors import ListedColormap
+    from .stability import OUTCOMES, STABLE_OUTCOMES
+    palette = {'nominal contact': '#2ca02c', 'contact': '#98df8a', 'survived': '#17becf',
+               'overturned': '#d62728', 'early contact': '#ff7f0e', 'hard contact': '#ffbb78',
+               'fell': '#8c564b', 'undecided': '#7f7f7f'}
+    colours = [palette.get(o, '#000000') for o in OUTCOMES]
+    x, v = np.degrees(np.asarray(xi0)), np.degrees(np.asarray(xi_dot0))
+    fig, ax = plt.subplots(figsize=(8.5, 6))
+    ax.imshow(np.asarray(codes).T, origin='lower', aspect='auto', interpolation='nearest',
+              cmap=ListedColormap(colours), vmin=-0.5, vmax=len(OUTCOMES) - 0.5,
+              extent=_extent(list(x), list(v)))
+    for i, o in enumerate(OUTCOMES):
+        n = int(np.sum(np.asarray(codes) == i))
+        if n:
+            ax.plot([], [], 's', color=colours[i], ms=9,
+                    label=f"{o} ({n}){' - stable' if o in STABLE_OUTCOMES else ''}")
+    if model is not None:
+        xi = np.linspace(x[0], x[-1], 400)
+        r = np.degrees(model.critical_rate(np.radians(xi)))
+        ax.plot(xi, r, 'k--', lw=1, label='Fig. 12 model at t0: eq. 74')
+        ax.plot(xi, -r, 'k--', lw=1)
+    ax.set_xlabel('xi_0 [deg]')
+    ax.set_ylabel("xi_0' [deg/s]")
+    ax.set_title(f'Fig. 17: stability of the perturbed gait, {100 * np.mean(stable):.0f} % of '
+                 f'the initial states stable (eqs. 82-84)\n{title}', fontsize=9)
+    ax.legend(fontsize=7, loc='upper right', framealpha=0.9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def margin_along_synergy(mas, path: Path, title: str = '') -> None:
+    """Plot the frozen Fig. 12 margin along the synergy (stability.MarginAlongSynergy).
+
+    Per side (xi > 0, xi < 0): the critical angle xi*, the barrier E_p* - E_p(0) and the
+    critical rate of eq. 74 at xi = 0; double support (where the one-foot model does not
+    apply) is shaded.
+    """
+    t = mas.t
+    fig, ax = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    data = ((np.degrees(mas.critical_angle), 'critical angle xi* [deg]'),
+            (mas.barrier, 'E_p* - E_p(0) [J]'),
+            (np.degrees(mas.critical_rate), "critical rate at xi = 0 [deg/s] (eq. 74)"))
+    for a, (y, lab) in zip(ax, data):
+        a.plot(t, y[:, 0], 'r-', lw=1.2, label='xi > 0')
+        a.plot(t, y[:, 1], 'b-', lw=1.2, label='xi < 0')
+        a.fill_between(t, 0, 1, where=~mas.single, color='0.85', alpha=0.6, step='mid',
+                       transform=a.get_xaxis_transform(), label='double support')
+        a.set_ylabel(lab, fontsize=8)
+        a.grid(alpha=0.3)
+    ax[0].legend(fontsize=7, ncol=3)
+    ax[-1].set_xlabel('t [s] (left anchor in the first half period)')
+    fig.suptitle(f'Energy margin along the synergy (Figs. 12-14, frozen coefficients)\n{title}',
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
