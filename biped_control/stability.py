@@ -83,10 +83,11 @@ Fig. 12, eqs. 68-74: the energy margin of a very slow gait (:class:`EquivalentMo
 
     *A gait that is not very slow* (:class:`EquivalentModel` ``accel``, ``moment``): the paper
     takes the ideal synergy of a very slow gait, where the CoM must lie over the foot.  In the
-    synthesized gaits it does not (frontal plane: 6-7 cm inside the inner pad in single
-    support), the ZMP being kept on the foot by the CoM's acceleration.  The frozen model can
-    keep the programmed inertial forces as well: the apparent field g - a_c and the moment
-    dL_G/dt . n of the instant.  Its flat foot then stands exactly when the eq. 82 model does.
+    synthesized gaits it does not (level gait, single support: 6-7 cm from N towards the other
+    foot, 2-3 cm beyond the inner pads), the ZMP being kept on the foot by the CoM's
+    acceleration.  The frozen model can keep the programmed inertial forces as well: the
+    apparent field g - a_c and the moment dL_G/dt . n of the instant.  Its flat foot then
+    stands exactly when the eq. 82 model does.
 
 Fig. 15, eqs. 75-82: the dynamic equivalent model (:class:`TippingProgram`)
     The stick of length l_r at the angle alpha_r (eq. 76) follows the CoM of the synergy
