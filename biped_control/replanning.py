@@ -92,8 +92,10 @@ Eqs. 60-61, how they are read
     (theta, psi, theta', psi') (eq. 59: beta_4 = theta, beta_5 = psi), the order of eq. 14 and
     of ``meta['Y_order']``; eta is ``biped_control.synergy.ETA``.
 
-Importing this module needs numpy only; :meth:`SynergyLibrary.synergy` and
-:func:`build_library` import the synergy and synthesis modules when called.
+Importing this module needs numpy only, and so does reading a library (its index, the files'
+``meta`` and beta arrays).  The synergy module (scipy, MuJoCo) is imported when first needed:
+for the default eta, for :meth:`SynergyLibrary.synergy`, for files of unequal sample counts, and
+by :func:`build_library`, which runs the solver.
 """
 
 from __future__ import annotations
@@ -119,7 +121,7 @@ UPPER_ANGLES = ('trunk_pitch_abs', 'legs_roll')
 #: The order of the phase vector Y of eq. 59 (and of eq. 14, ``meta['Y_order']``).
 PHASE_ORDER = ('theta', 'psi', 'dtheta', 'dpsi')
 
-#: Synergy files of a library folder written by :func:`build_library`.
+#: The index file of a library folder written by :func:`build_library`.
 INDEX_NAME = 'index.json'
 _SYNERGY_FILE = 'synergy.npz'
 _GRID_TOL = 1e-9
@@ -807,8 +809,8 @@ class SynergyLibrary:
             raise ValueError('a synergy library needs at least one point')
         self.points = tuple(sorted(best.values(), key=lambda q: (q.T, q.S)))
         self.gait = gait
-        self.S_values = tuple(sorted({q.S for q in self.points}))
-        self.T_values = tuple(sorted({q.T for q in self.points}))
+        self.S_values = tuple(sorted({round(q.S, 9) for q in self.points}))
+        self.T_values = tuple(sorted({round(q.T, 9) for q in self.points}))
         self._grid = {(_grid_index(self.S_values, q.S), _grid_index(self.T_values, q.T)): q
                       for q in self.points}
         self._scale = (_spacing(self.S_values), _spacing(self.T_values))
