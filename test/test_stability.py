@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Tests of biped_control.stability (eqs. 68-84, Figs. 12-17) against independent computations.
+"""Tests of synthesis.stability (eqs. 68-84, Figs. 12-17) against independent computations.
 
 The reference for the Fig. 12 model is a rigid body simulated here from Newton-Euler on a pivot
 (the reaction force solved for at each instant), with the landings on the other edge computed
@@ -27,7 +27,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from biped_control import stability as st
+from biped_control.synthesis import stability as st
 
 G = 9.81
 ROT90 = np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -315,7 +315,7 @@ def test_mirror_symmetry(rule):
 
 def test_foot_edges_from_the_config_and_the_model_geometry():
     """Check the pads (Fig. 9) and the outline against the model's foot geometry."""
-    from biped_control.model import foot_geometry
+    from biped_control.plant.model import foot_geometry
     from biped_control.params import load_params
     p = load_params()
     td = p.transducers
@@ -512,13 +512,13 @@ def test_eq84_contact_of_the_other_leg():
 @pytest.fixture(scope='module')
 def bm():
     """Return one BipedModel for the module."""
-    from biped_control.model import BipedModel
+    from biped_control.plant.model import BipedModel
     return BipedModel()
 
 
 def _stance_pose(bm, theta):
     """Return a pose standing on the left leg with the right leg lifted (model.COORDS)."""
-    from biped_control.model import COORDS
+    from biped_control.plant.model import COORDS
     c = np.zeros(len(COORDS))
     c[COORDS.index('r_hip_pitch')] = 0.4
     c[COORDS.index('r_knee')] = 0.8
@@ -537,7 +537,7 @@ def _mirror(c):
 def test_com_and_inertia_against_the_mujoco_model(bm):
     """Check the CoM and the composite inertia of a pose against MuJoCo's own quantities."""
     import mujoco
-    from biped_control.zmp import ZmpDynamics
+    from biped_control.synthesis.zmp import ZmpDynamics
     zd = ZmpDynamics(bm)
     pose = _stance_pose(bm, 0.05)
     z = np.zeros(8)
@@ -567,7 +567,7 @@ def _static_synergy(bm, n=40, T=1.0):
     theta is chosen so that the CoM lies over the stance foot's N in the frontal plane; the
     first two samples are marked as double support.
     """
-    from biped_control.synergy import CONTACT_CODES, FORMAT_VERSION, Synergy
+    from biped_control.synthesis.synergy import CONTACT_CODES, FORMAT_VERSION, Synergy
     theta = brentq(lambda th: st.pose_model(bm, _stance_pose(bm, th)).com[0], -0.2, 0.3)
     pose = _stance_pose(bm, theta)
     phi = np.array([pose] * n)

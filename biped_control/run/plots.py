@@ -223,7 +223,7 @@ def amplitude(x: np.ndarray) -> float:
 
 def stability_region(model, path: Path, title: str = '', safety: float = 0.5,
                      n: int = 401) -> None:
-    """Plot Figs. 13-14 for a Fig. 12 model (biped_control.stability.EquivalentModel).
+    """Plot Figs. 13-14 for a Fig. 12 model (biped_control.synthesis.stability.EquivalentModel).
 
     Left: E_p(xi) - E_p(0) with the critical angles xi* and the barriers E_p* - E_p(0) of both
     sides (Fig. 14), and the kinetic energy margin E_k1 <= E_p* - E_p1 of eq. 73 at one angle
@@ -296,12 +296,12 @@ def stability_map(xi0, xi_dot0, stable, codes, path: Path, title: str = '',
                   model=None) -> None:
     """Plot the result of Fig. 17: the outcome of eq. 82 from each initial state (xi0, xi0').
 
-    ``stable``, ``codes``: (len(xi0), len(xi_dot0)) from biped_control.stability.stability_map
+    ``stable``, ``codes``: (len(xi0), len(xi_dot0)) from synthesis.stability.stability_map
     (codes index stability.OUTCOMES).  With ``model`` (the Fig. 12 model frozen at the same
     instant) its admissible region of eq. 74 is drawn over the map for comparison.
     """
     from matplotlib.colors import ListedColormap
-    from .stability import OUTCOMES, STABLE_OUTCOMES
+    from ..synthesis.stability import OUTCOMES, STABLE_OUTCOMES
     palette = {'nominal contact': '#2ca02c', 'contact': '#98df8a', 'survived': '#17becf',
                'overturned': '#d62728', 'early contact': '#ff7f0e', 'hard contact': '#ffbb78',
                'fell': '#8c564b', 'undecided': '#7f7f7f'}

@@ -158,7 +158,7 @@ Misprints (the equations as printed; see docs/equations.md, misprints 23-28)
       printed T* = (1 - delta_1) T, is the condition T* >= (1 - delta_1) T;
     * the text swaps Figs. 13 and 14 (by caption, Fig. 14 holds the E_p(xi) graphs).
 
-Command line: ``python -m biped_control.stability --synergy FILE --out DIR`` plots Fig. 14's
+Command line: ``python -m synthesis.stability --synergy FILE --out DIR`` plots Fig. 14's
 region, Fig. 17's map and the margin along the synergy (:func:`main`).
 """
 
@@ -606,19 +606,19 @@ class _Sampler:
 
 
 def _pivot_of(code: int) -> str:
-    from .synergy import CONTACT_NAMES
+    from ..synergy_file import CONTACT_NAMES
     return CONTACT_NAMES.get(int(code), 'flat')
 
 
 def _swing_code() -> int:
-    from .synergy import CONTACT_CODES
+    from ..synergy_file import CONTACT_CODES
     return CONTACT_CODES['swing']
 
 
 def synergy_kinematics(syn, bm, plane: str = 'frontal', index=None) -> PlaneKinematics:
     """Return the :class:`PlaneKinematics` of the synergy ``syn`` at its samples (eq. 75).
 
-    Each sample is placed with :meth:`biped_control.zmp.ZmpDynamics.place` (the anchor foot in
+    Each sample is placed with :meth:`synthesis.zmp.ZmpDynamics.place` (the anchor foot in
     its contact phase, its footprint at ``anchor_pos``); the CoM is MuJoCo's ``subtree_com``,
     its velocity ``subtree_linvel`` and its acceleration the required ground force / M + g.
     ``index`` selects samples (default all).  Uses syn.t, phi, dphi, ddphi, anchor,
@@ -1172,7 +1172,7 @@ def _fraction(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser."""
-    p = _Parser(prog='python -m biped_control.stability',
+    p = _Parser(prog='python -m biped_control.synthesis.stability',
                 description='Stability margin of a synergy (Vukobratovic & Stepanenko 1972, '
                             'eqs. 68-84): plots of Fig. 14, Fig. 17 and the margin along the '
                             'synergy.')
@@ -1208,9 +1208,9 @@ def main(argv=None) -> int:
     """Run the command line; return the exit status (0 ok, 2 bad arguments or files)."""
     p = build_parser()
     args = p.parse_args(argv)
-    from .model import BipedModel
-    from .params import ConfigError, load_params
-    from .synergy import Synergy
+    from ..params import ConfigError, load_params
+    from ..plant.model import BipedModel
+    from ..synergy_file import Synergy
     if not args.synergy.is_file():
         p.exit(2, f'{p.prog}: error: {args.synergy}: no such file\n')
     try:
@@ -1239,7 +1239,7 @@ def main(argv=None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         p.exit(2, f'{p.prog}: error: {args.out}: cannot create folder: {exc.strerror}\n')
-    from . import plots
+    from ..run import plots
     planes = PLANES if args.plane == 'both' else (args.plane,)
     summary = {'synergy': str(args.synergy), 't0': t0, 'planes': {}}
     for plane in planes:
