@@ -363,27 +363,35 @@ def test_sensor_delay_in_the_graph(level_file, tmp_path):
 def test_the_graph_reproduces_the_reference_loop_tick_for_tick(level_file, tmp_path):
     """Composed lock-step graph against run.control_loop.run, the same Fig. 18 in one process.
 
-    Same synergy, gains, compensation path (the shipped transducer path) and plant: the joint
-    states agree tick by tick.  They differ only by how the program reaches the servos (the
-    graph's servos interpolate the published windows, the loop evaluates the synergy), far
-    less than a change of the servo gains moves them.
+    With ``program_knots`` the loop plays the program and K_j as the graph's servos do (cubic
+    Hermite between the published knots), and without the feedback blocks the joint states are
+    bit-identical at every tick.  With the shipped transducer path they agree to a few
+    hundredths of a degree over 2 s: the transducer block takes the pad positions from the
+    model's nominal foot geometry, the reference loop from the plant's measured pads
+    (docs/architecture.md) -- far less than a 10 % change of the servo gains moves them.
     """
+    from biped_control.nodes.programs import PROGRAM_PARAMS
     from biped_control.run import control_loop
-    cfg = _cfg(level_file, tmp_path, duration=2.0)
-    res, run = _run(cfg, tmp_path / 'bag')
     syn = Synergy.load(level_file)
-    ref = control_loop.run(syn, 2.0, control_dt=cfg['control_period'],
-                           compensation=cfg['compensation'], bandwidth_hz=cfg['bandwidth_hz'],
-                           frontal_bandwidth_hz=cfg['frontal_bandwidth_hz'])
-    assert not res['fallen'] and not ref['fallen']
-    n = len(ref['t'])
-    assert len(run['t']) >= n
-    np.testing.assert_allclose(run['t'][:n], ref['t'], atol=1e-9)
-    d = np.degrees(np.abs(np.asarray(run['q'][:n]) - ref['q']))
-    other = control_loop.run(syn, 2.0, control_dt=cfg['control_period'],
-                             compensation=cfg['compensation'],
-                             bandwidth_hz=cfg['bandwidth_hz'] * 1.1,
-                             frontal_bandwidth_hz=cfg['frontal_bandwidth_hz'])
-    d_other = np.degrees(np.abs(other['q'] - ref['q']))
-    print('graph vs loop max', d.max(), 'p99', np.percentile(d, 99), 'gains +10 %', d_other.max())
-    assert d.max() < 0.1 * d_other.max(), (d.max(), d_other.max())
+    p = {s.name: s.default for s in PROGRAM_PARAMS}
+    h = p['window'] / (p['points'] - 1)         # the generators' knot spacing (5 ms)
+    out = {}
+    for comp in ('none', 'transducer'):
+        cfg = _cfg(level_file, tmp_path, duration=2.0, compensation=comp)
+        res, run = _run(cfg, tmp_path / f'bag_{comp}')
+        ref = control_loop.run(syn, 2.0, control_dt=cfg['control_period'], compensation=comp,
+                               bandwidth_hz=cfg['bandwidth_hz'], program_knots=h,
+                               frontal_bandwidth_hz=cfg['frontal_bandwidth_hz'])
+        assert not res['fallen'] and not ref['fallen']
+        n = len(ref['t'])
+        assert len(run['t']) >= n
+        np.testing.assert_allclose(run['t'][:n], ref['t'], rtol=0, atol=1e-12)
+        out[comp] = (np.asarray(run['q'][:n]), ref)
+    q, ref = out['none']
+    np.testing.assert_array_equal(q, ref['q'])                  # bit for bit, 1000 ticks
+    q, ref = out['transducer']
+    d = np.degrees(np.abs(q - ref['q'])).max()
+    other = control_loop.run(syn, 2.0, control_dt=0.002, compensation='transducer',
+                             bandwidth_hz=6.0 * 1.1, program_knots=h)
+    d_other = np.degrees(np.abs(other['q'] - ref['q'])).max()
+    assert d < 0.05 and d < 0.1 * d_other, (d, d_other)

@@ -249,3 +249,44 @@ class LoadFeedforward:
         F, dF = scale * F, scale * dF
         return np.array([float(equivalent_input(F[j], dF[j], 0.0, dphi_ref[j], params[j])[0])
                          for j in range(_N8)])
+
+
+class KnotProgram:
+    """The program and K_j as the node graph's servos play them: cubic Hermite between knots.
+
+    The function generators publish phi_j, phi_j' and the load feedforward K_j, K_j' at knots
+    every ``h_ns`` nanoseconds on a grid fixed in absolute time (nodes.programs.knots_ns); a
+    servo interpolates whichever window it holds between the same two knots
+    (:class:`ProgramWindow`), so the program it plays is this interpolant over the whole run.
+    The values at the knots are computed exactly as the nodes compute them (the generator's
+    GaitSchedule, the feedforward's LoadProgram and equivalent_input with K_j' by central
+    differences over one knot), so that the reference loop can play, bit for bit, what the
+    graph plays.  Only the nominal program from clock time 0 (no gait change).
+    """
+
+    def __init__(self, syn: Synergy, h_ns: int, duration: float, servo: ServoParams):
+        """Tabulate the knots over [0, duration] (one more on each side for K_j')."""
+        from .schedule import GaitSchedule
+        h_ns = int(h_ns)
+        if h_ns <= 0:
+            raise ValueError(f'knot spacing must be positive, got {h_ns} ns')
+        n = int(duration * 1e9 // h_ns) + 3
+        ns = np.arange(-1, n + 1, dtype=np.int64) * h_ns      # knots -1 .. n
+        t = ns / 1e9
+        q, dq, _ = GaitSchedule(syn, 0.0).evaluate(t[1:])     # the generators: from knot 0
+        loads = LoadProgram(syn)
+        tau = np.maximum(t, 0.0)                                 # the schedule holds t < 0 at 0
+        F, dF = loads.at(tau)
+        K, _ = equivalent_input(F, dF, np.zeros_like(F), syn.evaluate(tau, 1), servo)
+        K = 0.0 + 1.0 * K                                        # the feedforward's blend sum
+        h = (ns[1] - ns[0]) / 1e9
+        dK = (K[2:] - K[:-2]) / (2 * h)
+        times = t[1:-1]
+        self.phi = [ProgramWindow(times, q[:-1, j], dq[:-1, j]) for j in range(_N8)]
+        self.K = [ProgramWindow(times, K[1:-1, j], dK[:, j]) for j in range(_N8)]
+
+    def command(self, t: float, feedforward: bool = True) -> list:
+        """Return the 8 position commands ``phi_j(t) (+ K_j(t))`` [rad] as floats."""
+        if feedforward:
+            return [p.value(t) + k.value(t) for p, k in zip(self.phi, self.K)]
+        return [p.value(t) for p in self.phi]

@@ -55,12 +55,12 @@ from typing import Sequence
 import numpy as np
 
 from ..blocks.compensation import CompensationParams, GyroCompensation, TransducerCompensation
+from ..blocks.program import FunctionGenerators, KnotProgram, LoadFeedforward, make_servo_params
+from ..blocks.servo import PneumaticServo, ServoParams
+from ..blocks.transducer import all_loaded, LOAD_THRESHOLD, measured_support
 from ..plant.model import BipedModel, COORDS, SIDES
 from ..plant.simulation import Plant
-from ..blocks.program import FunctionGenerators, LoadFeedforward, make_servo_params
-from ..blocks.servo import PneumaticServo, ServoParams
 from ..synergy_file import Synergy
-from ..blocks.transducer import all_loaded, LOAD_THRESHOLD, measured_support
 
 #: Compensation modes of :func:`run` ('auto': the transducer path while the anchor foot's three
 #: pads are loaded, the gyro path otherwise, as the compensator node does).
@@ -119,7 +119,8 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         comp_params: CompensationParams | None = None, t0: float = 0.0,
         stop_on_fall: bool = True, rigid_parallelogram: bool = True,
         torque0: str = 'loads', sensor_delay: float = 0.0,
-        plant_mass_scale: float = 1.0, load_estimate: float = 0.0) -> dict:
+        plant_mass_scale: float = 1.0, load_estimate: float = 0.0,
+        program_knots: float = 0.0) -> dict:
     """Run the loop of Fig. 18 for ``duration`` seconds of simulated time; return the record.
 
     ``feedforward`` switches the signal generator (``K_j = 0`` when off, at the same gains).
@@ -135,11 +136,16 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     earlier (a transport delay such as a message hop of the node graph; 0: the reading of the
     same tick, i.e. lock-step); deterministic.  ``plant_mass_scale`` scales every mass and
     inertia of the simulated biped, not of the model the synergy and K_j come from.
-    ``load_estimate`` (seconds; 0: off) estimates the loads from the transducers: over a
-    stride the mean vertical ground force is the weight (the vertical momentum is periodic),
-    so its ratio to the model's weight, low-passed with this time constant, scales every
-    F_Lj of K_j.  Every inverse-dynamics load scales with a uniform mass error, so this
-    corrects one exactly once the estimate has settled (``load_scale`` in the record).
+    ``program_knots`` (seconds; 0: off) makes the servos play the program and K_j as the
+    node graph's do: cubic Hermite between knots this far apart (the generators' ``window /
+    (points - 1)``, :class:`biped_control.blocks.program.KnotProgram`), with the clock in
+    integer ns; the loop then reproduces the composed lock-step graph tick for tick (t0 = 0,
+    no load estimate).  ``load_estimate`` (seconds; 0: off) estimates the loads from the
+    transducers: over a stride the mean vertical ground force is the weight (the vertical
+    momentum is periodic), so its ratio to the model's weight, low-passed with this time
+    constant, scales every F_Lj of K_j.  Every inverse-dynamics load scales with a uniform
+    mass error, so this corrects one exactly once the estimate has settled (``load_scale`` in
+    the record).
 
     Returns a dict of arrays over the ticks: ``t`` (N,), ``q``, ``dq``, ``q_ref``, ``torques``,
     ``dM`` (N, 8), ``zmp`` (measured CoP, N x 3, NaN without support), ``zmp_ref`` (the law
@@ -172,6 +178,17 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     if len(sp) != _N8:
         raise ValueError(f'need {_N8} servo parameter sets, got {len(sp)}')
     fg = FunctionGenerators(syn, t0)
+    period_ns = int(round(control_dt * 1e9))
+    knots = None
+    if program_knots > 0.0:
+        if t0 != 0.0 or load_estimate:
+            raise ValueError('program_knots plays the nominal program from t0 = 0, without a '
+                             'load estimate')
+        knots = KnotProgram(syn, int(round(program_knots * 1e9)), duration,
+                            ServoParams(kp=np.array([p.kp for p in sp]),
+                                        kd=np.array([p.kd for p in sp]),
+                                        tau_a=sp[0].tau_a,
+                                        tau_max=np.array([p.tau_max for p in sp])))
     ff = LoadFeedforward(syn, t0)
     F0, _ = ff.loads(0.0)
     servos = [PneumaticServo(sp[j], torque0=F0[j] if torque0 == 'loads' else 0.0)
@@ -201,7 +218,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     if n_delay:
         past.append(_read_sensors(plant))           # the state before t = 0: the initial one
     for k in range(N):
-        t = k * control_dt
+        t = k * period_ns / 1e9 if knots is not None else k * control_dt
         while pushes and pushes[0].t <= t + 1e-12:
             p = pushes.pop(0)
             plant.push(p.body, p.force, p.duration)
@@ -232,9 +249,14 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
             # the load estimate: the mean vertical ground force is the weight (the vertical
             # momentum is periodic), so its ratio to the model's weight scales every F_Lj
             scale += a_le * (float(np.sum(forces)) / weight - scale)
-        K = ff.equivalent_input(t, dref, sp, scale) if feedforward else np.zeros(_N8)
-        tq = np.array([servos[j].step(control_dt, ref[j] + K[j], q[j], dq[j], dM[j])
-                       for j in range(_N8)])
+        if knots is not None:       # as the graph's servos: plain floats, windows' interpolant
+            u = knots.command(t, feedforward)
+            tq = np.array([servos[j].step(control_dt, u[j], float(q[j]), float(dq[j]),
+                                          float(dM[j])) for j in range(_N8)])
+        else:
+            K = ff.equivalent_input(t, dref, sp, scale) if feedforward else np.zeros(_N8)
+            tq = np.array([servos[j].step(control_dt, ref[j] + K[j], q[j], dq[j], dM[j])
+                           for j in range(_N8)])
         q, dq, forces, _, _, pads, soles = now
         sole, R = soles[anchor]
         pos, bq = plant.base_pose()
