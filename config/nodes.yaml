@@ -16,6 +16,7 @@
     clock_every: 10              # /clock every 20 ms: all the program publishers need
     start_clock_subscribers: 9   # tick 0 once the 8 function generators, load_feedforward
     start_state_subscribers: 8   # and the 8 servos are matched: start nodes in any order
+    command_publishers: 8        # one per servo: a further one stops the run, named
 # load_feedforward, transducer_feedback, compensator: their defaults
 /**/fg_l_ankle_pitch:
   ros__parameters:

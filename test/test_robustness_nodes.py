@@ -443,6 +443,46 @@ def _commands(plant, loads, ns):
         plant.on_command(_stamp(JointState(name=[d], effort=[float(loads[k])]), ns=ns))
 
 
+def test_a_publisher_too_many_on_joint_commands_stops_the_run_named(rclpy_context,
+                                                                    synergy_file):
+    """command_publishers = 1 and a second publisher: the plant stops, names both, exits 5."""
+    from rclpy.node import Node
+
+    from biped_control.nodes.common import make_executor, QOS_CONTROL
+    from biped_control.nodes.plant_simulator import INTERFERENCE_STATUS
+    syn = Synergy.load(synergy_file)
+    loads = np.asarray(syn.loads[0], float)
+    pl = _plant(rclpy_context, synergy_file, command_publishers=1)
+    servo = Node('servo_bank', context=rclpy_context)
+    rogue = Node('rogue_tool', context=rclpy_context)
+    pubs = [n.create_publisher(JointState, 'joint_commands', QOS_CONTROL) for n in (servo,)]
+    ex = make_executor(rclpy_context)
+    for n in (pl, servo, rogue):
+        ex.add_node(n)
+    try:
+        for _ in range(20):                       # one expected publisher: the run goes on
+            ex.spin_once(timeout_sec=0.05)
+        assert pl.check_command_publishers() and pl.interference is None
+        _commands(pl, loads, 0)
+        assert pl.tick == 1
+        pubs.append(rogue.create_publisher(JointState, 'joint_commands', QOS_CONTROL))
+        for _ in range(100):
+            ex.spin_once(timeout_sec=0.05)
+            if not pl.check_command_publishers():
+                break
+        assert pl.interference is not None, 'the second publisher was not seen'
+        assert 'rogue_tool' in pl.interference and 'servo_bank' in pl.interference
+        assert pl.counters['extra_command_publishers'] == 1
+        assert pl.done.done() and pl.done.result() == INTERFERENCE_STATUS
+        _commands(pl, loads, PERIOD_NS)           # no more stepping
+        assert pl.tick == 1 and pl.finished
+        assert pl.result()['interference'] == pl.interference
+    finally:
+        for n in (pl, servo, rogue):
+            ex.remove_node(n)
+            n.destroy_node()
+
+
 def test_plant_joint_commands_and_push_floods(rclpy_context, synergy_file):
     """Bad torques (NaN, 1e308, beyond the limit), names, stamps; conflicts; bad pushes."""
     syn = Synergy.load(synergy_file)

@@ -50,8 +50,13 @@ deterministic whenever it was sent; a zero stamp means now).  Bad messages
 When the biped falls (Plant.fallen) it warns once and keeps stepping.  When the simulation
 becomes unstable (Plant.instability: MuJoCo found NaN, inf or huge values and reset its
 state) it stops stepping, reports it (diagnostics ERROR, ``unstable`` in the result) and, with
-``exit_when_done``, ends with exit status 4.  Torques beyond ``limits.max_torque`` and pushes
-beyond ``limits.max_push_force`` (config/biped.yaml) are rejected and counted.
+``exit_when_done``, ends with exit status 4.  With ``command_publishers`` set (launch_graph sets
+it to the 8 servos), a further publisher on ``joint_commands`` (a second servo for a drive, a
+stray tool) would decide some ticks' torques, since the first command of a tick counts: the
+plant then stops stepping, names the publishers (diagnostics ERROR, ``interference`` in the
+result) and, with ``exit_when_done``, ends with exit status 5.  Torques beyond
+``limits.max_torque`` and pushes beyond ``limits.max_push_force`` (config/biped.yaml) are
+rejected and counted.
 
 Run: ``ros2 run biped_control plant_simulator --ros-args
 -p synergy_file:=out/synergy/level_flat/synergy.npz``.
@@ -110,6 +115,9 @@ PARAMS = (
                   'joint_states, foot_forces and imu lag the plant: what the servos and the '
                   'feedback blocks see is that old (deterministic in lock-step)',
                   lo=0.0, hi=0.1, read_only=True),
+    ParameterSpec('command_publishers', 0, 'the publishers joint_commands must have (one per '
+                  'servo); more stop the run, named (0: not checked)', lo=0, hi=1000,
+                  read_only=True),
     ParameterSpec('publish_clock', True, 'publish the sim time on /clock'),
     ParameterSpec('clock_every', 1, 'publish /clock every this many ticks (each node on sim '
                   'time pays one callback per /clock message)', lo=1, hi=1000),
@@ -117,6 +125,8 @@ PARAMS = (
 
 #: Exit status of a run the simulation of which became unstable (run_node: the done future).
 UNSTABLE_STATUS = 4
+#: Exit status of a run stopped because joint_commands had more publishers than servos.
+INTERFERENCE_STATUS = 5
 #: Pushes held for a later stamp, at most.
 MAX_PENDING_PUSHES = 100
 
@@ -162,6 +172,7 @@ class PlantSimulator(BipedNode):
         self.finished = False
         self.fell = False
         self.unstable = None                        # why the simulation became unstable
+        self.interference = None                    # who else publishes joint_commands
         self.answered: dict[str, float] = {}        # lockstep: the commands of the last step
         self.counters.update(stale_commands=0, pushes=0, stalls=0, duplicate_commands=0,
                              conflicting_commands=0, dropped_pushes=0, early_commands=0)
@@ -181,7 +192,8 @@ class PlantSimulator(BipedNode):
         self.pub_imu = self.create_publisher(Imu, 'imu', QOS_CONTROL)
         self.pub_pose = self.create_publisher(PoseStamped, 'base_pose', QOS_CONTROL)
         self.pub_state = self.create_publisher(JointState, 'joint_states', QOS_CONTROL)
-        self.create_subscription(JointState, 'joint_commands', self.on_command, QOS_CONTROL)
+        self.sub_cmd = self.create_subscription(JointState, 'joint_commands', self.on_command,
+                                                QOS_CONTROL)
         self.sub_push = self.create_subscription(WrenchStamped, 'push', self.on_push,
                                                  QOS_CONTROL)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -278,6 +290,8 @@ class PlantSimulator(BipedNode):
         """Step the plant one tick with ``torques`` (COORDS order); return False when done."""
         if self.finished:
             return False
+        if self.tick % 100 == 0 and not self.check_command_publishers():   # every 0.2 s
+            return False
         d = self.p['duration']
         if d > 0.0 and (self.tick + 1) * self.period_ns > int(round(d * 1e9)):
             self.finished = True
@@ -323,6 +337,34 @@ class PlantSimulator(BipedNode):
             Path(self.p['result_file']).write_text(json.dumps(self.result(), indent=2))
         if not self.done.done():
             self.done.set_result(UNSTABLE_STATUS)
+
+    def check_command_publishers(self) -> bool:
+        """Stop the run if joint_commands has more publishers than ``command_publishers``.
+
+        Return whether the run may go on.  A rogue publisher's command for a tick would count
+        if it came first (lock-step takes the first of each drive and tick), so the run could
+        no longer be trusted: it ends, named, rather than walk on silently.
+        """
+        need = self.p['command_publishers']
+        if not need or self.interference is not None:
+            return self.interference is None
+        n = self.sub_cmd.get_publisher_count()
+        if n <= need:
+            return True
+        nodes = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                       for i in self.get_publishers_info_by_topic(self.sub_cmd.topic_name))
+        self.counters['extra_command_publishers'] = n - need
+        self.interference = (f'joint_commands has {n} publishers, {need} expected (one per '
+                             f"servo): {', '.join(nodes)}")
+        self.finished = True
+        self._wall_end = time.perf_counter()
+        self.get_logger().error(f'{self.interference}; stopped stepping at t = '
+                                f'{self.sim_time:.3f} s')
+        if self.p['result_file']:
+            Path(self.p['result_file']).write_text(json.dumps(self.result(), indent=2))
+        if not self.done.done():
+            self.done.set_result(INTERFERENCE_STATUS)
+        return False
 
     def _on_first(self) -> None:
         """Publish tick 0 once the expected subscribers of /clock and joint_states matched."""
@@ -375,7 +417,7 @@ class PlantSimulator(BipedNode):
                 'rejected_messages': self.counters['rejected_messages'],
                 'stale_commands': self.counters['stale_commands'],
                 'conflicting_commands': self.counters['conflicting_commands'],
-                'unstable': self.unstable}
+                'unstable': self.unstable, 'interference': self.interference}
 
     def latency_percentiles(self) -> dict:
         """Return the tick latency p50 and p99 (s) measured so far (None when no tick)."""
@@ -513,8 +555,11 @@ class PlantSimulator(BipedNode):
 
     def _diagnostics(self) -> None:
         level, message = DiagnosticStatus.OK, 'ok'
+        self.check_command_publishers()
         if self.fell:
             level, message = DiagnosticStatus.WARN, 'the biped has fallen'
+        if self.interference:
+            level, message = DiagnosticStatus.ERROR, self.interference
         self.publish_diagnostics(level, message, values={
             'ticks': self.tick, 'sim_time': f'{self.sim_time:.6f}', 'fallen': self.fell,
             'started': self.started,

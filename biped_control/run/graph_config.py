@@ -139,7 +139,8 @@ def node_plan(cfg: dict) -> list:
     plan = [('plant_simulator', 'PlantSimulator', 'plant_simulator',
              {**common, 'mode': cfg['timing'],
               'control_period': cfg['control_period'], 'duration': cfg['duration'],
-              'clock_every': clock_every(cfg), 'sensor_delay': cfg.get('sensor_delay', 0.0)}),
+              'clock_every': clock_every(cfg), 'sensor_delay': cfg.get('sensor_delay', 0.0),
+              'command_publishers': len(LEG_AND_TRUNK)}),
             ('load_feedforward', 'LoadFeedforward', 'load_feedforward',
              {**common, **servo, **library})]
     for j in LEG_AND_TRUNK:

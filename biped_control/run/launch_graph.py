@@ -80,7 +80,7 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
     from rclpy.executors import ExternalShutdownException
 
     from ..nodes.common import make_executor
-    from ..nodes.plant_simulator import UNSTABLE_STATUS
+    from ..nodes.plant_simulator import INTERFERENCE_STATUS, UNSTABLE_STATUS
     from ..nodes.recorder import make_recorder
     from ..nodes.scenario import make_scenario
     procs = []
@@ -144,6 +144,9 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                 elif name == 'plant_simulator' and rc == UNSTABLE_STATUS:
                     res['reason'] = 'the simulation became unstable (see the plant\'s result)'
                     log(f"launch_graph: {res['reason']}; stopping the rest")
+                elif name == 'plant_simulator' and rc == INTERFERENCE_STATUS:
+                    res['reason'] = 'joint_commands had a publisher too many (see the result)'
+                    log(f"launch_graph: {res['reason']}; stopping the rest")
                 else:
                     log(f'launch_graph: {name} died (exit status {rc}); stopping the rest')
                     res['died'] = name
@@ -192,8 +195,8 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
             try:
                 plant = json.loads(Path(result_file).read_text())
                 res.update({k: v for k, v in plant.items() if k != 'status'})
-                if plant.get('unstable'):
-                    res['reason'] = plant['unstable']
+                if plant.get('unstable') or plant.get('interference'):
+                    res['reason'] = plant['unstable'] or plant['interference']
             except (OSError, ValueError) as exc:
                 res['reason'] = f"{res.get('reason', '')}; unreadable plant result ({exc})"
         for n in nodes:
@@ -315,8 +318,8 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
         elif stop.result() != 'done':
             res.update(status=1, reason=stop.result())
             log(f'launch_graph: {stop.result()}')
-        elif plant.unstable:
-            res.update(status=1, reason=plant.unstable)
+        elif plant.unstable or plant.interference:
+            res.update(status=1, reason=plant.unstable or plant.interference)
         else:
             res['status'] = 1 if plant.fell else 0
             if plant.fell:
