@@ -39,7 +39,7 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from biped_control import control_loop as cl  # noqa: E402
+from biped_control.run import control_loop as cl  # noqa: E402
 from biped_control.synthesis.synergy import Synergy  # noqa: E402
 
 MODES = ('none', 'gyro', 'transducer', 'auto')

@@ -14,19 +14,23 @@
 
 """Benchmark: real-time factor of the lock-step graph, composed and per process, and the floor.
 
-For each control rate the same scenario (the default graph file: level gait, no recording,
-no compensator; `--seconds` of sim time) runs, all in one run of this script,
+For each control rate the same scenario (the default graph file: the level gait and the whole
+Fig. 18 -- function generators, load feedforward, servos, plant, the transducer block and the
+compensator, and the recorder writing the bag; `--seconds` of sim time) runs, all in one run
+of this script,
 
 * composed: every node in this process under one EventsExecutor (launch_graph.run_composed);
 * processes: one process per node, the launcher's own process holding only the scenario node
   (launch_graph.run_processes; the plant reports its stepping wall time in a result file);
-* floor: the same loop in one Python process without ROS (biped_control.run.control_loop.run),
+* floor: the same loop in one Python process without ROS (biped_control.run.control_loop.run,
+  with the same compensation path; nothing recorded),
 
 `--repeat` times each (the real-time factor counts the plant's stepping wall time, from its
 first step to the end; process start-up is not in it).  Then the tick latency in real-time
 mode, composed.  Usage:
 
     python bench/bench_graph.py [--rates 200 250 500 1000] [--seconds 4] [--repeat 3]
+                                [--compensation none] [--no-bag]
 """
 
 import argparse
@@ -43,28 +47,35 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 101))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from biped_control import control_loop  # noqa: E402
+from biped_control.run import control_loop  # noqa: E402
 from biped_control.run.graph_config import load_graph_config  # noqa: E402
 from biped_control.run.launch_graph import run_composed, run_processes  # noqa: E402
 from biped_control.synthesis.synergy import Synergy  # noqa: E402
 
 
+#: What every run of the graph sets beyond the default graph file (main's options).
+GRAPH = {'compensation': load_graph_config(None)['compensation'], 'bag': True}
+
+
 def _cfg(synergy: str, hz: float, seconds: float, **kw) -> dict:
     cfg = load_graph_config(None)
-    cfg.update(synergy_file=synergy, control_period=1.0 / hz, duration=seconds, bag=False,
-               push=None, gait_change=None, **kw)
+    cfg.update(synergy_file=synergy, control_period=1.0 / hz, duration=seconds,
+               push=None, gait_change=None, **{**GRAPH, **kw})
     return cfg
 
 
-def composed(synergy: str, hz: float, seconds: float) -> dict:
+def composed(synergy: str, hz: float, seconds: float, **kw) -> dict:
     """Return the composed graph's result for one run."""
-    return run_composed(_cfg(synergy, hz, seconds), log=lambda *a: None)
+    with tempfile.TemporaryDirectory() as d:
+        return run_composed(_cfg(synergy, hz, seconds, **kw), log=lambda *a: None,
+                            bag_path=Path(d) / 'bag' if GRAPH['bag'] else None)
 
 
 def processes(synergy: str, hz: float, seconds: float) -> dict:
     """Return the one-process-per-node graph's result for one run."""
     with tempfile.TemporaryDirectory() as d:
         res = run_processes(_cfg(synergy, hz, seconds, mode='processes'), log=lambda *a: None,
+                            bag_path=Path(d) / 'bag' if GRAPH['bag'] else None,
                             result_file=Path(d) / 'plant.json')
     if res.get('status') != 0 and res.get('real_time_factor') is None:
         raise RuntimeError(f'processes run failed: {res}')
@@ -74,7 +85,7 @@ def processes(synergy: str, hz: float, seconds: float) -> dict:
 def floor(syn: Synergy, hz: float, seconds: float) -> dict:
     """Return the in-process loop's result (no ROS) for one run."""
     t0 = time.perf_counter()
-    out = control_loop.run(syn, seconds, control_dt=1.0 / hz)
+    out = control_loop.run(syn, seconds, control_dt=1.0 / hz, compensation=GRAPH['compensation'])
     return {'real_time_factor': seconds / (time.perf_counter() - t0),
             'fallen': bool(out['fallen'])}
 
@@ -94,7 +105,11 @@ def main(argv=None):
     ap.add_argument('--seconds', type=float, default=4.0)
     ap.add_argument('--repeat', type=int, default=3)
     ap.add_argument('--out', type=Path, default=Path('docs/bench'))
+    ap.add_argument('--compensation', default=GRAPH['compensation'],
+                    choices=['none', 'gyro', 'transducer', 'auto'])
+    ap.add_argument('--no-bag', action='store_true', help='without the recorder')
     a = ap.parse_args(argv)
+    GRAPH.update(compensation=a.compensation, bag=not a.no_bag)
     syn = Synergy.load(a.synergy)
     rows = []
     for hz in a.rates:
@@ -107,8 +122,7 @@ def main(argv=None):
         print(hz, {k: _cell(row[k]) for k in ('composed', 'processes', 'floor')}, flush=True)
     lat = {}
     for hz in a.rates:
-        res = run_composed(_cfg(a.synergy, hz, a.seconds, timing='realtime'),
-                           log=lambda *x: None)
+        res = composed(a.synergy, hz, a.seconds, timing='realtime')
         lat[hz] = {**res['tick_latency_s'], 'fallen': res['fallen'],
                    'rtf': res['real_time_factor']}
         print(hz, lat[hz], flush=True)
@@ -116,6 +130,7 @@ def main(argv=None):
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / 'graph_rtf.json').write_text(json.dumps({
         'date': time.strftime('%Y-%m-%d %H:%M:%S'), 'seconds': a.seconds, 'repeat': a.repeat,
+        'compensation': GRAPH['compensation'], 'recorder': GRAPH['bag'],
         'clock_period': load_graph_config(None)['clock_period'],
         'rows': [{'rate_hz': r['rate_hz'],
                   **{k: [{f: x.get(f) for f in keep} for x in r[k]]
@@ -126,7 +141,8 @@ def main(argv=None):
     for r in rows:
         lines.append(f"| {r['rate_hz']:.0f} Hz | {_cell(r['composed'])} | "
                      f"{_cell(r['processes'])} | {_cell(r['floor'])} |")
-    lines += ['', f'median [min-max] of {a.repeat} runs of {a.seconds:g} s each', '',
+    lines += ['', f'median [min-max] of {a.repeat} runs of {a.seconds:g} s each; compensation '
+              f"{GRAPH['compensation']}, recorder {'on' if GRAPH['bag'] else 'off'}", '',
               '| real time at | tick latency p50 | p99 | ticks measured | fell |',
               '|---|---|---|---|---|']
     for hz, v in lat.items():
