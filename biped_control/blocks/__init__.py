@@ -19,4 +19,7 @@ phi_j-servos (servo), the pressure-transducer block (transducer: eqs. 35-39), th
 compensating-moment block (compensation: eqs. 19-30) and the schedule that switches S and T at
 a step boundary (schedule).  The nodes (biped_control.nodes) are thin adapters around them;
 the reference loop (biped_control.run.control_loop) runs them in one process.
+
+Beside them, the stability margin of the measured state along a synergy (margin: eqs.
+68-74), which the stability_monitor node publishes.
 """
