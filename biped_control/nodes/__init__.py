@@ -20,6 +20,9 @@ launcher's own scenario and recorder nodes.  A node declares and validates its p
 checks and converts its messages, and calls blocks/ or plant/; what nodes share is in
 common.py (parameters, QoS, diagnostics, the tick join, main) and programs.py (the program
 clock, gait_command, the servo parameters); no node imports another.
+
+stability_monitor (the stability margin of eqs. 68-74) observes the measured state; no node
+waits for it.
 """
 
 import os as _os
@@ -28,7 +31,8 @@ import sys as _sys
 
 #: The executables of the nodes (setup.py's console scripts).
 EXECUTABLES = ('function_generator', 'load_feedforward', 'joint_servo', 'plant_simulator',
-               'transducer_feedback', 'compensator')
+               'transducer_feedback', 'compensator',
+               'stability_monitor')
 
 
 def _quiet_exit(signum, frame):            # pragma: no cover - runs in a child process
