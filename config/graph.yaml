@@ -13,6 +13,8 @@ graph:
   feedforward: true         # superimpose K_j(t) on phi_j(t) (the load feedforward of Fig. 18)
   compensation: transducer  # none | gyro | transducer | auto (the compensating-moment block;
                             # the gyro path turns the walker: docs/bench/closed_loop.md)
+  stability_monitor: false  # true: add the stability_monitor node (the margin of eqs. 68-74
+                            # on stability_margin, an observer; README, docs/architecture.md)
   bandwidth_hz: 6.0         # leg and trunk servos (kp = J (2 pi f)^2, J geometric mean of A[j,j])
   frontal_bandwidth_hz: 1.0 # frontal (theta) servo
   out: runs                 # run folders are made below this

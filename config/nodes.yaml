@@ -17,6 +17,7 @@
     start_clock_subscribers: 9   # tick 0 once the 8 function generators, load_feedforward
     start_state_subscribers: 8   # and the 8 servos are matched: start nodes in any order
 # load_feedforward, transducer_feedback, compensator: their defaults
+# stability_monitor (optional, an observer: the plant does not wait for it): its defaults
 /**/fg_l_ankle_pitch:
   ros__parameters:
     joint: l_ankle_pitch

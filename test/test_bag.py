@@ -44,6 +44,8 @@ JAZZY_HASHES = {
         'RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b',
     'geometry_msgs/msg/PoseStamped':
         'RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8',
+    'geometry_msgs/msg/Vector3Stamped':
+        'RIHS01_d4829622288cbb443886e7ea94ea5671a3b1be6bab4ad04224432a65f7d7887a',
 }
 
 

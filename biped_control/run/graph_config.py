@@ -37,7 +37,8 @@ LEG_AND_TRUNK = COORDS   # one function generator and one servo per drive
 GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'feedforward',
               'compensation', 'bandwidth_hz', 'frontal_bandwidth_hz', 'out', 'bag',
               'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
-              'stall_timeout', 'sensor_delay')
+              'stall_timeout', 'sensor_delay',
+              'stability_monitor')
 
 
 #: Wall time (s) without a tick after which a graph that has started counts as hung (the
@@ -80,6 +81,7 @@ def load_graph_config(path: str | None) -> dict:
             'sensor_delay': get(g, 'sensor_delay', 'graph', lo=0.0, hi=0.1, default=0.0),
             'stall_timeout': get(g, 'stall_timeout', 'graph', lo=1.0, hi=3600.0,
                                  default=STALL_TIMEOUT_S),
+            'stability_monitor': get(g, 'stability_monitor', 'graph', 'bool', default=False),
             'push': None,
             'gait_change': None,
             'synergy_library': [str(x) for x in get(g, 'synergy_library', 'graph', 'list',
@@ -162,12 +164,19 @@ def node_plan(cfg: dict) -> list:
         plan.append(('compensator', 'CompensatorNode', 'compensator',
                      {**common, **library, 'mode': cfg['compensation'],
                       'sync': cfg['timing'] == 'lockstep'}))
+    if cfg.get('stability_monitor'):
+        # an observer: the plant waits for it to subscribe (it then has every tick), never for
+        # an answer
+        plan[0][3]['start_state_subscribers'] += 1
+        plan.append(('stability_monitor', 'StabilityMonitor', 'stability_monitor',
+                     {**common, **library, 'sync': cfg['timing'] == 'lockstep'}))
     return plan
 
 
 #: The nodes that subscribe ``gait_command`` (the scenario waits for all of them).
 GAIT_FOLLOWERS = ('function_generator', 'load_feedforward', 'transducer_feedback',
-                  'compensator')
+                  'compensator',
+                  'stability_monitor')
 
 
 def check_graph(cfg: dict) -> None:

@@ -42,10 +42,12 @@ RECORDED = {
     'base_pose': 'geometry_msgs/msg/PoseStamped',
     'compensation': 'sensor_msgs/msg/JointState',
     'transducer_feedback': 'sensor_msgs/msg/JointState',
+    'stability_margin': 'geometry_msgs/msg/Vector3Stamped',
 }
 
 #: The recorded types whose first field is a std_msgs/Header (the recorder's bag time).
-STAMPED = ('sensor_msgs/msg/JointState', 'sensor_msgs/msg/Imu', 'geometry_msgs/msg/PoseStamped')
+STAMPED = ('sensor_msgs/msg/JointState', 'sensor_msgs/msg/Imu', 'geometry_msgs/msg/PoseStamped',
+           'geometry_msgs/msg/Vector3Stamped')
 
 
 #: The ROS distribution a bag says it was recorded with (rosbag2 metadata ``ros_distro``).
@@ -146,6 +148,9 @@ def _last_per_stamp(stamps: np.ndarray) -> np.ndarray:
 def read_run(path: Path) -> dict:
     """Return the recorded joint states (one per tick), forces, poses and dM of a bag as arrays.
 
+    With a stability_monitor in the graph also ``margin`` (N, 3: the frontal, the sagittal and
+    the smaller margin of eqs. 72-74, per tick) and ``tm`` (their stamps, s).
+
     rosbags reads the MCAP file and deserializes the messages (the CDR bytes as received off
     the wire; rclpy's ``serialize_message`` pads a message with empty float64 sequences, such
     as foot_forces, with bytes rosbags rejects).  Topics match with or without their leading
@@ -155,10 +160,11 @@ def read_run(path: Path) -> dict:
     from rosbags.typesys import get_typestore, Stores
     typestore = get_typestore(Stores.ROS2_JAZZY)
     out = {'t': [], 'q': [], 'dq': [], 'tau': [], 'forces': [], 'base': [], 'tf': [], 'tb': [],
-           'compensation': [], 'tc': []}
+           'compensation': [], 'tc': [], 'margin': [], 'tm': []}
     with Reader(Path(path)) as r:
         used = [c for c in r.connections if c.topic.lstrip('/') in
-                ('joint_states', 'foot_forces', 'compensation', 'base_pose')]
+                ('joint_states', 'foot_forces', 'compensation', 'base_pose',
+                 'stability_margin')]
         for conn, stamp, raw in r.messages(connections=used):
             msg = typestore.deserialize_cdr(raw, conn.msgtype)
             topic = conn.topic.lstrip('/')
@@ -173,6 +179,10 @@ def read_run(path: Path) -> dict:
             elif topic == 'compensation':
                 out['compensation'].append(np.array(msg.effort))
                 out['tc'].append(stamp_seconds(msg.header.stamp))
+            elif topic == 'stability_margin':
+                v = msg.vector
+                out['margin'].append(np.array([v.x, v.y, v.z]))
+                out['tm'].append(stamp_seconds(msg.header.stamp))
             elif topic == 'base_pose':
                 p, o = msg.pose.position, msg.pose.orientation
                 out['base'].append(np.array([p.x, p.y, p.z, o.w, o.x, o.y, o.z]))
@@ -184,7 +194,7 @@ def read_run(path: Path) -> dict:
         keep = _last_per_stamp(res['t'])
         for k in ('t', 'q', 'dq', 'tau'):
             res[k] = res[k][keep]
-    for k, tk in (('compensation', 'tc'), ('forces', 'tf'), ('base', 'tb')):
+    for k, tk in (('compensation', 'tc'), ('forces', 'tf'), ('base', 'tb'), ('margin', 'tm')):
         if len(res[tk]):
             keep = _last_per_stamp(res[tk])
             res[k], res[tk] = res[k][keep], res[tk][keep]

@@ -72,7 +72,24 @@ def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
         res['zmp_error_single_support_m'] = {k: zt[k] for k in ('median', 'p95')}
         res['ticks_without_ground_force'] = zt['ticks_without_support']
         res['transducer_valid_in_single_support'] = zt['transducer_valid']
+    if len(run['margin']):
+        res['stability_margin'] = margin_summary(run['margin'])
     return res
+
+
+def margin_summary(margin: np.ndarray) -> dict:
+    """Return the figures of the recorded stability margin (N, 3: frontal, sagittal, smaller).
+
+    Over every tick (1 where the one-foot model does not apply, biped_control.blocks.margin):
+    the smallest, 5th percentile and median of the smaller margin and the shares of ticks below
+    the coefficient of Fig. 14 and below 0 (outside the region of eqs. 72-74).
+    """
+    from ..blocks.margin import COEFFICIENT
+    z = np.asarray(margin, dtype=float)[:, 2]
+    return {'min': float(np.min(z)), 'p5': float(np.percentile(z, 5)),
+            'median': float(np.median(z)), 'coefficient': COEFFICIENT,
+            'below_coefficient': float(np.mean(z < COEFFICIENT)),
+            'outside': float(np.mean(z < 0.0))}
 
 
 def run_folder(out: str) -> Path:
