@@ -51,9 +51,13 @@ def sections(path: Path = NODES_YAML) -> dict[str, dict]:
 
 
 def plan(compensation: str = 'transducer') -> dict[str, tuple[str, dict]]:
-    """Return {node name: (module, parameters)} of launch_graph's plan for config/graph.yaml."""
+    """Return {node name: (module, parameters)} of launch_graph's plan for config/graph.yaml.
+
+    With the optional stability monitor, so that nodes.yaml and the README cover it too.
+    """
     cfg = load_graph_config(None)
     cfg['compensation'] = compensation
+    cfg['stability_monitor'] = True
     return {name: (mod, params) for mod, _, name, params in node_plan(cfg)}
 
 
