@@ -504,10 +504,9 @@ def test_the_walking_graph_carries_the_margin(level, tmp_path, monkeypatch):
     assert len(m) == len(run['t']) and np.array_equal(run['tm'], run['t'])   # one per tick
     assert np.all(np.isfinite(m)) and np.array_equal(m[:, 2], m[:, :2].min(axis=1))
     s = margin_summary(m)
-    frontal = m[m[:, 0] != 1.0, 0]                 # where the one-foot model applies
-    print('stability margin over 2 s of walking:', s, 'frontal median', np.median(frontal))
-    assert s['median'] > 0.7 and s['outside'] < 0.2 and np.median(frontal) > 0.7
-    assert 0.7 < len(frontal) / len(m) < 0.9       # single support, 80 % of the gait
+    print('stability margin over 2 s of walking:', s)
+    assert s['median'] > 0.7 and s['outside'] < 0.2 and s['frontal']['median'] > 0.7
+    assert 0.7 < s['frontal']['ticks'] / len(m) < 0.9       # single support: 80 % of the gait
     assert statuses and any('min_margin' in v for _, _, v in statuses)
     assert max(float(v['ticks']) for _, _, v in statuses) > 500
     cfg.update(duration=0.2, stability_monitor=False, bag=True)

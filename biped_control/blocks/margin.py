@@ -53,9 +53,9 @@ orientation R = R_z(yaw) R_x(roll) R_y(pitch), roll = asin R_zy, pitch = atan2(-
 and the rates from the gyro in the heading frame.  The compensating block's reading
 (:meth:`biped_control.blocks.compensation.GyroCompensation.tipping`) takes roll = atan2(-R_yz,
 R_zz), which the heading mixes with the pitch (R_yz = -sin(yaw) sin(pitch) at zero roll): in
-a level walk that has turned 4 degrees it reads 0.5 degrees of frontal tipping (median; 1
-degree at most) the anchor foot does not have; this reading is within 0.02 degrees of the
-simulated foot's own roll.
+the level walk of the reference loop, whose heading drifts by 4 degrees in 3 s, that reading
+is 0.5 degrees (median; 1.1 at most) off the simulated anchor foot's roll, this one 0.025
+degrees at most.  Construction takes 1-2 s for a synergy of 1000 samples.
 """
 
 from __future__ import annotations
@@ -218,7 +218,7 @@ class MarginMonitor:
     'gravity' (the paper's very slow gait); ``rule``: 'paper' (eqs. 72-74 as printed) or
     'impacts' (:meth:`EquivalentModel.margin`); ``clearance`` (m): the least distance of the
     frozen ZMP from the edges at which the model applies (default the pad radius).
-    Construction places every sample of the synergy three times (about 1 s for 1000 samples).
+    Construction places every sample of the synergy three times.
     """
 
     def __init__(self, syn: Synergy, bm: BipedModel, edges: str = 'pads',

@@ -58,6 +58,8 @@ def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
                             zmp_tracking)
     ref = reference_program(cfg)
     run = read_run(bag)
+    if len(run['margin']):
+        res['stability_margin'] = margin_summary(run['margin'])
     if len(run['t']):
         res['rms_joint_error_deg'] = dict(zip(COORDS, tracking(run, ref)['rms_deg'].tolist()))
         run_plots(run, Synergy.load(cfg['synergy_file']), out)
@@ -72,24 +74,31 @@ def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
         res['zmp_error_single_support_m'] = {k: zt[k] for k in ('median', 'p95')}
         res['ticks_without_ground_force'] = zt['ticks_without_support']
         res['transducer_valid_in_single_support'] = zt['transducer_valid']
-    if len(run['margin']):
-        res['stability_margin'] = margin_summary(run['margin'])
     return res
 
 
 def margin_summary(margin: np.ndarray) -> dict:
     """Return the figures of the recorded stability margin (N, 3: frontal, sagittal, smaller).
 
-    Over every tick (1 where the one-foot model does not apply, biped_control.blocks.margin):
-    the smallest, 5th percentile and median of the smaller margin and the shares of ticks below
-    the coefficient of Fig. 14 and below 0 (outside the region of eqs. 72-74).
+    Over every tick, the smaller margin (1 where the one-foot model does not apply,
+    biped_control.blocks.margin): the smallest, 5th percentile and median, and the shares of
+    ticks below the coefficient of Fig. 14 and below 0 (outside the region of eqs. 72-74).
+    Per plane the same over the ticks where its model applies (a margin other than exactly 1).
     """
     from ..blocks.margin import COEFFICIENT
-    z = np.asarray(margin, dtype=float)[:, 2]
-    return {'min': float(np.min(z)), 'p5': float(np.percentile(z, 5)),
-            'median': float(np.median(z)), 'coefficient': COEFFICIENT,
-            'below_coefficient': float(np.mean(z < COEFFICIENT)),
-            'outside': float(np.mean(z < 0.0))}
+    m = np.asarray(margin, dtype=float)
+
+    def figures(z):
+        if not len(z):
+            return {'ticks': 0}
+        return {'ticks': int(len(z)), 'min': float(np.min(z)), 'p5': float(np.percentile(z, 5)),
+                'median': float(np.median(z)),
+                'below_coefficient': float(np.mean(z < COEFFICIENT)),
+                'outside': float(np.mean(z < 0.0))}
+    out = {'coefficient': COEFFICIENT, **figures(m[:, 2])}
+    for j, plane in enumerate(('frontal', 'sagittal')):
+        out[plane] = figures(m[m[:, j] != 1.0, j])
+    return out
 
 
 def run_folder(out: str) -> Path:
