@@ -18,6 +18,7 @@
     start_state_subscribers: 8   # and the 8 servos are matched: start nodes in any order
     command_publishers: 8        # one per servo: a further one stops the run, named
 # load_feedforward, transducer_feedback, compensator: their defaults
+# stability_monitor (optional, an observer: the plant does not wait for it): its defaults
 /**/fg_l_ankle_pitch:
   ros__parameters:
     joint: l_ankle_pitch
