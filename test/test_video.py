@@ -73,22 +73,20 @@ def test_write_video_gif(bm, tmp_path) -> None:
         assert im.n_frames == 6 and im.size == (320, 240)
 
 
-def test_run_summary_gets_the_video(synergy_file, tmp_path) -> None:
-    """Check that launch_graph's post-run summary writes walk.gif and names it."""
-    from rosbags.rosbag2 import Reader
+def _standing_bag(path, n=5):
+    """Write an n-tick bag of the standing biped (joint states, forces, base pose)."""
     from rosbags.typesys import get_typestore, Stores
 
-    from biped_control.run.summary import summarize
     from biped_control.plant.simulation import TRANSDUCER_ORDER
-    from biped_control.run.recording import BagWriter, read_run
+    from biped_control.run.recording import BagWriter
 
     from test_recording import joint_state
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     T = ts.types
-    run = standing_run(5)
-    w = BagWriter(tmp_path / 'bag')
-    for k in range(5):
+    run = standing_run(n)
+    w = BagWriter(path)
+    for k in range(n):
         ns = 50_000_000 * k
         stamp = T['builtin_interfaces/msg/Time'](sec=0, nanosec=ns)
         w.write('joint_states', ns, joint_state(ns, COORDS, run['q'][k], [0.0] * 8, [0.0] * 8))
@@ -101,13 +99,24 @@ def test_run_summary_gets_the_video(synergy_file, tmp_path) -> None:
                 orientation=T['geometry_msgs/msg/Quaternion'](x=qx, y=qy, z=qz, w=qw)))
         w.write('base_pose', ns, bytes(ts.serialize_cdr(pose, 'geometry_msgs/msg/PoseStamped')))
     w.close()
+
+
+def test_run_summary_gets_the_video(synergy_file, tmp_path) -> None:
+    """Check that launch_graph's post-run summary writes walk.gif and names it."""
+    from rosbags.rosbag2 import Reader
+
+    from biped_control.run.recording import read_run
+    from biped_control.run.summary import summarize
+
+    _standing_bag(tmp_path / 'bag')
     cfg = {'synergy_file': str(synergy_file), 'gait_change': None, 'synergy_library': []}
     res = summarize(cfg, {}, tmp_path / 'bag', tmp_path)
     assert res['markers'] == 5                                 # 0.05 s apart, fps 20
     with Reader(tmp_path / 'bag') as r:
         assert {c.topic: c.msgcount for c in r.connections} == {
             '/joint_states': 5, '/foot_forces': 5, '/base_pose': 5, '/imu': 0,
-            '/compensation': 0, '/transducer_feedback': 0, video.MARKER_TOPIC: 5}
+            '/compensation': 0, '/transducer_feedback': 0, '/stability_margin': 0,
+            video.MARKER_TOPIC: 5}
     assert read_run(tmp_path / 'bag')['q'].shape == (5, 8)   # the recorded data unchanged
     assert not list(tmp_path.glob('.bag*'))
     try:
@@ -141,3 +150,16 @@ def test_markers_are_the_posed_geoms(bm) -> None:
         assert min(mk.scale.x, mk.scale.y, mk.scale.z) > 0 and mk.color.a == 1.0
     raw = ts.serialize_cdr(msg, video.MARKER_TYPE)
     assert len(ts.deserialize_cdr(raw, video.MARKER_TYPE).markers) == len(msg.markers)
+
+
+def test_run_summary_after_a_gait_change(synergy_file, synergy09_file, tmp_path) -> None:
+    """With a gait change the summary tracks the schedule and plots the base synergy's law."""
+    from biped_control.run.summary import summarize
+    from biped_control.synergy_file import Synergy
+
+    _standing_bag(tmp_path / 'bag')
+    cfg = {'synergy_file': str(synergy_file), 'synergy_library': [str(synergy09_file)],
+           'gait_change': {'t': 0.05, 'S': 0.9, 'T': Synergy.load(synergy09_file).period}}
+    res = summarize(cfg, {}, tmp_path / 'bag', tmp_path)
+    assert len(res['rms_joint_error_deg']) == 8
+    assert (tmp_path / 'zmp_path.png').is_file() and 'zmp_error_single_support_m' in res

@@ -52,7 +52,12 @@ def reference_program(cfg: dict):
 
 
 def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
-    """Add the tracking error and the ZMP figures of the recorded run to ``res``; plot them."""
+    """Add the tracking error and the ZMP figures of the recorded run to ``res``; plot them.
+
+    The tracking error is against the program the run followed (with a gait change, the
+    schedule of reference_program); the ZMP figures and plots place the law of the base
+    synergy (graph.synergy_file), phase by phase.
+    """
     from ..plant.model import BipedModel
     from .recording import (measured_zmp, read_run, run_plots, tracking, zmp_plot,
                             zmp_tracking)
@@ -62,15 +67,16 @@ def summarize(cfg: dict, res: dict, bag: Path, out: Path) -> dict:
         res['stability_margin'] = margin_summary(run['margin'])
     if len(run['t']):
         res['rms_joint_error_deg'] = dict(zip(COORDS, tracking(run, ref)['rms_deg'].tolist()))
-        run_plots(run, Synergy.load(cfg['synergy_file']), out)
+        base = Synergy.load(cfg['synergy_file'])
+        run_plots(run, base, out)
         bm = BipedModel()
-        zmp_plot(run, ref, bm, out)
+        zmp_plot(run, base, bm, out)
         from .video import pictures
         res.update(pictures(run, bm, bag, out))  # walk.gif, the biped as markers in the bag
         z = measured_zmp(run, bm)
         res['ticks_with_a_foot_on_an_edge'] = float(np.mean(
             [not (lo[:3].all() or lo[3:].all()) for lo in z['loaded']]))
-        zt = zmp_tracking(run, Synergy.load(cfg['synergy_file']), bm)
+        zt = zmp_tracking(run, base, bm)
         res['zmp_error_single_support_m'] = {k: zt[k] for k in ('median', 'p95')}
         res['ticks_without_ground_force'] = zt['ticks_without_support']
         res['transducer_valid_in_single_support'] = zt['transducer_valid']
