@@ -248,6 +248,36 @@ class CompensationParams:
     threshold: float = LOAD_THRESHOLD   #: N, pad load below which the transducer method is off
 
 
+def foot_tipping(row: np.ndarray, q: np.ndarray, dq: np.ndarray, gyro: np.ndarray,
+                 quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ((xi_s, xi_f), their rates) of the anchor foot from the IMU and the joints.
+
+    Eq. 25: the trunk's absolute pitch is B[4] phi* = B[4, :8] phi + xi_s, and the roll
+    parallelogram keeps the trunk parallel to the anchor foot in the frontal plane, so xi_f
+    is the trunk's roll.  ``row`` is B[4, :8] of the anchor; ``gyro`` the angular velocity in
+    the IMU (trunk) frame, ``quat`` its orientation (w, x, y, z).  The tilt is taken without
+    the heading, R = R_z R_x(roll) R_y(pitch), and the rates in the heading frame
+    (roll', pitch' cos roll, ...): a roll read as atan2(-R_yz, R_zz) mixes the heading into
+    it, and a heading of a few degrees makes it wrong by about half a degree, the size of the
+    frontal margin.  The compensator and the stability monitor both read the tipping here.
+    """
+    w, x, y, z = (float(v) for v in quat)
+    gx, gy, gz = (float(v) for v in gyro)
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    r01, r11 = 2 * (x * y - w * z), 1 - 2 * (x * x + z * z)
+    roll = math.asin(min(1.0, max(-1.0, r21)))
+    pitch = math.atan2(-r20, r22)
+    # the world angular velocity R gyro, rows x and y
+    ox = (1 - 2 * (y * y + z * z)) * gx + r01 * gy + 2 * (x * z + w * y) * gz
+    oy = 2 * (x * y + w * z) * gx + r11 * gy + 2 * (y * z - w * x) * gz
+    yaw = math.atan2(-r01, r11)
+    c, s = math.cos(yaw), math.sin(yaw)
+    roll_rate = c * ox + s * oy
+    pitch_rate = (-s * ox + c * oy) / math.cos(roll)
+    return (np.array([pitch - float(row @ q), roll]),
+            np.array([pitch_rate - float(row @ dq), roll_rate]))
+
+
 class GyroCompensation:
     """The compensating block with the gyroscope: eqs. 19-30 (biped_control.blocks.compensation).
 
@@ -280,14 +310,7 @@ class GyroCompensation:
     def tipping(self, anchor: str, q: np.ndarray, dq: np.ndarray, gyro: np.ndarray,
                 quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return ((xi_s, xi_f), rates) of the anchor foot from the IMU and the joints."""
-        R = _quat_to_mat(quat)
-        pitch = math.atan2(R[0, 2], R[2, 2])
-        roll = math.atan2(-R[1, 2], R[2, 2])
-        w = R @ np.asarray(gyro, dtype=float)
-        row = self.B[anchor][_TRUNK_ROW, :_N8]
-        xi = np.array([pitch - row @ q, roll])
-        dxi = np.array([w[1] - row @ dq, w[0]])
-        return xi, dxi
+        return foot_tipping(self.B[anchor][_TRUNK_ROW, :_N8], q, dq, gyro, quat)
 
     def moments(self, t_abs: float, anchor: str, q: np.ndarray, dq: np.ndarray,
                 gyro: np.ndarray, quat: np.ndarray, fg: FunctionGenerators,

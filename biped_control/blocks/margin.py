@@ -70,6 +70,7 @@ from ..plant.model import BipedModel, SIDES
 from ..synergy_file import Synergy
 from ..synthesis.stability import (EDGE_SOURCES, EquivalentModel, FIELDS, margin_along_synergy,
                                    PLANES, RULES)
+from .compensation import foot_tipping
 from .program import FunctionGenerators
 from .transducer import LOAD_THRESHOLD, unloaded_transducers
 
@@ -77,34 +78,6 @@ from .transducer import LOAD_THRESHOLD, unloaded_transducers
 COEFFICIENT = 0.5
 #: Row of EXTERNAL_ANGLES with the trunk's absolute pitch (eq. 25: B[4] phi* = psi_abs).
 _TRUNK_ROW = 4
-
-
-def foot_tipping(row: np.ndarray, q: np.ndarray, dq: np.ndarray, gyro: np.ndarray,
-                 quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return ((xi_s, xi_f), their rates) of the anchor foot from the IMU and the joints.
-
-    Eq. 25: the trunk's absolute pitch is B[4] phi* = B[4, :8] phi + xi_s, and the roll
-    parallelogram keeps the trunk parallel to the anchor foot in the frontal plane, so xi_f
-    is the trunk's roll.  ``row`` is B[4, :8] of the anchor; ``gyro`` the angular velocity in
-    the IMU (trunk) frame, ``quat`` its orientation (w, x, y, z).  The tilt is taken without
-    the heading (module docstring): R = R_z R_x(roll) R_y(pitch); the angular velocity in the
-    heading frame is (roll', pitch' cos roll, ...).
-    """
-    w, x, y, z = (float(v) for v in quat)
-    gx, gy, gz = (float(v) for v in gyro)
-    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
-    r01, r11 = 2 * (x * y - w * z), 1 - 2 * (x * x + z * z)
-    roll = math.asin(min(1.0, max(-1.0, r21)))
-    pitch = math.atan2(-r20, r22)
-    # the world angular velocity R gyro, rows x and y
-    ox = (1 - 2 * (y * y + z * z)) * gx + r01 * gy + 2 * (x * z + w * y) * gz
-    oy = 2 * (x * y + w * z) * gx + r11 * gy + 2 * (y * z - w * x) * gz
-    yaw = math.atan2(-r01, r11)
-    c, s = math.cos(yaw), math.sin(yaw)
-    roll_rate = c * ox + s * oy
-    pitch_rate = (-s * ox + c * oy) / math.cos(roll)
-    return (np.array([pitch - float(row @ q), roll]),
-            np.array([pitch_rate - float(row @ dq), roll_rate]))
 
 
 def zmp_clearance(model: EquivalentModel) -> tuple[float, float]:
