@@ -131,8 +131,7 @@ def test_console_script_installed(workspace: Path, name: str) -> None:
 def test_console_script_help(workspace: Path, name: str) -> None:
     """Check that every installed console script answers ``--help`` with exit status 0."""
     module = SCRIPTS[name]
-    if not module_in_source(module):
-        pytest.skip(f'{module} (entry point of {name}) is not written yet')
+    assert module_in_source(module), f'{module} (entry point of {name}) has no source'
     exe = workspace / 'install' / PKG / 'lib' / PKG / name
     proc = subprocess.run([str(exe), '--help'], cwd=workspace, env=installed_env(workspace),
                           capture_output=True, text=True, timeout=120)

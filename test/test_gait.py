@@ -49,16 +49,11 @@ CASES = {
     'level_T2_S0.6': ('level_flat', 0.6, 2.0),
 }
 KEYS = tuple(CASES)
-POS_TOL = 5e-4       # m, a foot that should stand still (brief: 0.5 mm)
+POS_TOL = 5e-4       # m, a foot that should stand still (0.5 mm)
 VEL_TOL = 5e-3       # m/s, "velocity ~0" of a point that should stand still
 MARGIN = 5e-3        # m, clearance the swing foot keeps in the middle part of its swing
 TOUCH_TOL = 1e-3     # m, allowed contact depth at lift-off and landing (the ends of the swing)
 MID_SWING = (0.2, 0.8)   # fraction of the swing in which MARGIN is demanded
-
-XFAIL_UPSTAIRS_NOSING = pytest.mark.xfail(strict=True, reason=(
-    'upstairs: the swing foot keeps most of its toe-off pitch while it lifts at x = const next '
-    'to the riser; at swing fraction 0.31 the B/C pad spheres cut the stance tread nosing by '
-    '7 mm and sit 2 mm below the tread just past it'))
 
 
 def _param(key: str, *marks) -> object:
@@ -102,14 +97,11 @@ def built(bm: BipedModel):
 
 @pytest.fixture(scope='module')
 def programs(built):
-    """Return a getter of the built programs; a test of a program that does not build skips.
-
-    test_every_program_builds is the one that fails for such a program.
-    """
+    """Return a getter of the built programs; a test of a program that does not build fails."""
     def get(key: str) -> KinematicProgram:
         prog = built(key)
         if isinstance(prog, Exception):
-            pytest.skip(f'{key}: the program does not build (test_every_program_builds): {prog}')
+            pytest.fail(f'{key}: the program does not build: {prog}')
         return prog
     return get
 
@@ -312,8 +304,7 @@ def _nosings(prog, k: int) -> list:
     return out
 
 
-@pytest.mark.parametrize('key', [_param(k) if k == 'upstairs'
-                                 else _param(k) for k in KEYS])
+@pytest.mark.parametrize('key', [_param(k) for k in KEYS])
 def test_swing_pads_and_heel_clear_the_ground_or_stairs(bm, zd, programs, key):
     """Check that the swing foot's pads and heel corners clear the ground or the stair profile.
 
