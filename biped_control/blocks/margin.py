@@ -26,7 +26,7 @@ stability_monitor node computes each tick, without ROS (:class:`MarginMonitor`):
 * the measured tipping of the anchor foot (xi_s, xi_f) and its rates from the IMU and the
   joint angles, as eq. 25 relates them (:func:`foot_tipping`), minus the same reading of the
   ideal synergy (:func:`nominal_tipping`: in the heel and toe phases the anchor rolls by
-  program, up to 17 degrees in the level gait), turned into the xi of each plane (frontal:
+  program), turned into the xi of each plane (frontal:
   -xi_f on a left anchor, +xi_f on a right one; sagittal: -xi_s; the
   biped_control.synthesis.stability module docstring);
 * the margin mu = 1 - (E - E_p(0)) / (E_p* - E_p(0)) of that state (eqs. 72-74,
@@ -41,21 +41,17 @@ closer than ``clearance`` to an edge or beyond it (:func:`zmp_clearance`; defaul
 radius, 8 mm: within it the edge is a rolling sphere, not the sharp edge of Fig. 12, and the
 barrier tends to zero, so that mu of any state goes to minus infinity).  In the level gait
 that is the sagittal plane at the start and the end of the flat-foot phase and while the
-anchor rolls on its toes (the ZMP law of Fig. 5 runs from the heel edge to the toe edge):
-the sagittal model applies over 62 % of single support, the frontal one over all of it.
+anchor rolls on its toes (the ZMP law of Fig. 5 runs from the heel edge to the toe edge).
 
 The pad forces tell the same from below: a pad of the anchor that carries less than the
 threshold means the foot stands on an edge (:attr:`MarginReading.unloaded`); the margin is
 taken from the IMU.
 
-The tipping (:func:`foot_tipping`) is read from the IMU's tilt without its heading: the trunk
-orientation R = R_z(yaw) R_x(roll) R_y(pitch), roll = asin R_zy, pitch = atan2(-R_zx, R_zz),
-and the rates from the gyro in the heading frame.  The compensating block's reading
-(:meth:`biped_control.blocks.compensation.GyroCompensation.tipping`) takes roll = atan2(-R_yz,
-R_zz), which the heading mixes with the pitch (R_yz = -sin(yaw) sin(pitch) at zero roll): in
-the level walk of the reference loop, whose heading drifts by 4 degrees in 3 s, that reading
-is 0.5 degrees (median; 1.1 at most) off the simulated anchor foot's roll, this one 0.025
-degrees at most.  Construction takes 1-2 s for a synergy of 1000 samples.
+The tipping (:func:`biped_control.blocks.compensation.foot_tipping`, which the compensating
+block reads too) is the IMU's tilt without its heading: the trunk orientation
+R = R_z(yaw) R_x(roll) R_y(pitch), roll = asin R_zy, pitch = atan2(-R_zx, R_zz), and the rates
+from the gyro in the heading frame.  What the monitor measures on the level walk is in
+docs/benchmarks.md ("The stability margin").
 """
 
 from __future__ import annotations

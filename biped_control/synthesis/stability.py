@@ -158,8 +158,8 @@ Misprints (the equations as printed; see docs/equations.md, misprints 23-28)
       printed T* = (1 - delta_1) T, is the condition T* >= (1 - delta_1) T;
     * the text swaps Figs. 13 and 14 (by caption, Fig. 14 holds the E_p(xi) graphs).
 
-Command line: ``python -m synthesis.stability --synergy FILE --out DIR`` plots Fig. 14's
-region, Fig. 17's map and the margin along the synergy (:func:`main`).
+Command line: ``python -m biped_control.synthesis.stability --synergy FILE --out DIR`` plots
+Fig. 14's region, Fig. 17's map and the margin along the synergy (:func:`main`).
 """
 
 from __future__ import annotations
