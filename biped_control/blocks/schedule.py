@@ -46,15 +46,23 @@ class GaitSchedule:
                 k = i
         return k
 
+    def boundary_after(self, t: float) -> tuple:
+        """Return (time, parity) of the first step boundary after clock time ``t``.
+
+        A step boundary is a heel strike of the segment active at ``t``: parity 0 a left one,
+        1 a right one.  This is where :meth:`request` switches.
+        """
+        i = self._segment(t)
+        ts, cur, off = self.segments[i]
+        half = cur.period / 2
+        tau = max(t - ts + off, 0.0)
+        k = math.floor(tau / half + 1e-9) + 1
+        return ts + k * half - off, k % 2
+
     def request(self, t_cmd: float, syn) -> float:
         """Switch to ``syn`` at the first step boundary after ``t_cmd``; return that time."""
         i = self._segment(t_cmd)
-        ts, cur, off = self.segments[i]
-        half = cur.period / 2
-        tau = max(t_cmd - ts + off, 0.0)
-        k = math.floor(tau / half + 1e-9) + 1
-        t_switch = ts + k * half - off
-        parity = k % 2                      # 0: a left heel strike, 1: a right one
+        t_switch, parity = self.boundary_after(t_cmd)   # parity 0: a left heel strike
         self.segments = self.segments[:i + 1] + [(t_switch, syn, parity * syn.period / 2)]
         return t_switch
 
