@@ -99,3 +99,24 @@ def test_no_solution_exits_1_with_the_reason(tmp_path):
     r = _run('--gait', 'level', '-S', '3.0', '--no-plots', '--out', str(tmp_path), timeout=120)
     assert r.returncode == 1
     assert 'no plausible periodic solution' in r.stderr and 'Traceback' not in r.stderr
+
+
+@pytest.mark.slow
+def test_library_on_a_tiny_grid(tmp_path):
+    """--library: two quick synergies, their index and the coverage printed (eqs. 45-67)."""
+    from biped_control.synthesis.replanning import SynergyLibrary
+    r = _run('--gait', 'none', '--library', '--library-gait', 'level', '--library-S',
+             '0.95:1.0:2', '--library-T', '0.987:0.987:1', '--out', str(tmp_path), '-q')
+    assert r.returncode == 0, r.stderr
+    assert 'library coverage: 2 of 2 grid points plausible; S 0.95..1, T 0.987..0.987 s' \
+        in r.stdout, r.stdout
+    lib = SynergyLibrary.from_index(tmp_path / 'library' / 'index.json')
+    cov = lib.coverage()
+    assert cov.available == ((0.95, 0.987), (1.0, 0.987)) and cov.complete
+    syn = Synergy.load(lib.nearest(0.95, 0.987).path)
+    assert syn.meta['S'] == pytest.approx(0.95) and len(syn.t) == 200      # quick
+    # no gait synthesized: no top-level index.json of our own ("the gaits are synthesized")
+    assert not (tmp_path / 'index.json').exists()
+    r = _run('--gait', 'none', '--library', '--library-S', '0.9:1.1:x', '--out',
+             str(tmp_path), timeout=60)
+    assert r.returncode == 2 and 'LO:HI:N' in r.stderr

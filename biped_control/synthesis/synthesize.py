@@ -16,7 +16,10 @@
 
 Python API: :func:`synthesize_gait` (one gait), :func:`largest_plausible_S` (Fig. 7's T = 2 s
 case), :func:`st_map` (the analogue of Fig. 10).  Command line: ``ros2 run biped_control
-synthesize_gait --help`` (or ``python -m biped_control.synthesis.synthesize``).
+synthesize_gait --help`` (or ``python -m biped_control.synthesis.synthesize``).  With
+``--library`` it also synthesizes the synergy library of the replanner (eqs. 45-67:
+:func:`biped_control.synthesis.replanning.build_library` over an (S, T) grid, into
+``<out>/library/`` with its ``index.json``) and prints its coverage (:func:`coverage_report`).
 """
 
 from __future__ import annotations
@@ -197,6 +200,28 @@ def st_map(bm: BipedModel, S_values, T_values, gait: str = 'level',
     return out
 
 
+def coverage_report(cov) -> list:
+    """Return the lines that describe a library's coverage (a ``replanning.Coverage``)."""
+    n = len(cov.S_values) * len(cov.T_values)
+    lines = [f'library coverage: {len(cov.available)} of {n} grid points plausible; '
+             f'S {cov.S_range[0]:g}..{cov.S_range[1]:g}, T {cov.T_range[0]:g}..'
+             f'{cov.T_range[1]:g} s',
+             '  S grid: ' + ', '.join(f'{x:g}' for x in cov.S_values),
+             '  T grid: ' + ', '.join(f'{x:g}' for x in cov.T_values) + ' s']
+    lines += [f'  missing S = {S:g}, T = {T:g}: {why[:100]}' for S, T, why in cov.missing]
+    lines += [f'  implausible S = {S:g}, T = {T:g}: {why[:100]}' for S, T, why in cov.implausible]
+    return lines
+
+
+def coverage_summary(cov) -> dict:
+    """Return a library's coverage as JSON-able numbers (index.json's ``library`` entry)."""
+    return {'S_values': list(cov.S_values), 'T_values': list(cov.T_values),
+            'available': [list(p) for p in cov.available],
+            'S_range': list(cov.S_range), 'T_range': list(cov.T_range),
+            'missing': [[S, T, why] for S, T, why in cov.missing],
+            'implausible': [[S, T, why] for S, T, why in cov.implausible]}
+
+
 def _range(text: str) -> list:
     try:
         a, b, n = text.split(':')
@@ -211,8 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog='synthesize_gait',
         description='Synthesize the nominal synergy of a biped gait (Vukobratovic & Stepanenko '
                     '1972, eqs. 1-18) and write synergy.npz, summary.json and plots.')
-    p.add_argument('--gait', default='all', choices=GAIT_KINDS + ('all',),
-                   help='gait type of Fig. 4 (default: all three)')
+    p.add_argument('--gait', default='all', choices=GAIT_KINDS + ('all', 'none'),
+                   help='gait type of Fig. 4 (default: all three; none: only --fig7, --map, '
+                        '--library)')
     p.add_argument('-S', type=float, default=1.0, help='step-length parameter S of eq. 46')
     p.add_argument('-T', type=float, default=None, help='period T in s (default: the natural T0)')
     p.add_argument('--out', type=Path, default=Path('out/synergy'), help='output folder')
@@ -226,6 +252,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help='S values of the map (default 0.6:1.4:5)')
     p.add_argument('--map-T', type=_range, default=_range('0.7:2.0:4'), metavar='LO:HI:N',
                    help='T values of the map in s (default 0.7:2.0:4)')
+    p.add_argument('--library', action='store_true',
+                   help='also synthesize the synergy library of synergy_replanner over the '
+                        '--library-S x --library-T grid into <out>/library/ (index.json) and '
+                        'print its coverage')
+    p.add_argument('--library-gait', default='level', choices=GAIT_KINDS,
+                   help='gait of the library (default level)')
+    p.add_argument('--library-S', type=_range, default=_range('0.8:1.2:5'), metavar='LO:HI:N',
+                   help='S values of the library (default 0.8:1.2:5)')
+    p.add_argument('--library-T', type=_range, default=None, metavar='LO:HI:N',
+                   help="T values of the library in s (default: the gait's T0 times 0.9, 1 "
+                        'and 1.1)')
+    p.add_argument('--full', action='store_true',
+                   help='library at full resolution (500 samples per half period and the '
+                        'playback check) instead of quick (100, no check)')
     p.add_argument('--no-plots', action='store_true', help='write no PNG files')
     p.add_argument('-q', '--quiet', action='store_true', help='print only errors')
     return p
@@ -237,8 +277,8 @@ def main(argv=None) -> int:
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
     try:
         bm = BipedModel(load_params(args.biped))
-        kinds = GAIT_KINDS if args.gait == 'all' else (args.gait,)
-        for k in kinds:
+        kinds = {'all': GAIT_KINDS, 'none': ()}.get(args.gait, (args.gait,))
+        for k in kinds + ((args.library_gait,) if args.library else ()):
             load_gait(k, args.gaits)       # validate every requested gait before solving
     except ConfigError as exc:
         print(f'synthesize_gait: error: {exc}', file=sys.stderr)
@@ -283,8 +323,40 @@ def main(argv=None) -> int:
         if not args.no_plots:
             plots.st_map(recs, args.out / 'map' / 'st_map.png', 'level')
         index['map'] = {'points': len(recs), 'plausible': sum(r['plausible'] for r in recs)}
+    if args.library:
+        from .replanning import build_library
+        T_values = args.library_T
+        if T_values is None:
+            T0 = load_gait(args.library_gait, args.gaits).period
+            T_values = [round(T0 * f, 6) for f in (0.9, 1.0, 1.1)]
+        folder = args.out / 'library'
+        t0 = time.perf_counter()
+        lib = build_library(bm, args.library_S, T_values, folder, args.library_gait,
+                            args.gaits, quick=not args.full, log=log)
+        try:
+            cov = lib.coverage()
+        except ValueError as exc:          # no plausible synergy at any grid point
+            print(f'synthesize_gait: library: {exc}', file=sys.stderr)
+            index['library'] = {'folder': str(folder), 'error': str(exc)}
+            status = 1
+        else:
+            for line in coverage_report(cov):
+                print(line, flush=True)
+            log(f'library: {folder / "index.json"} [{time.perf_counter() - t0:.0f} s]')
+            index['library'] = {'folder': str(folder), 'index': str(folder / 'index.json'),
+                                'gait': args.library_gait, **coverage_summary(cov)}
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / 'index.json').write_text(json.dumps(index, indent=2))
+    top = args.out / 'index.json'
+    if not kinds:
+        # no gait synthesized: add to an existing index, and write none of our own (an index
+        # is what `bash .ci/main` takes for "the gaits are synthesized")
+        if not top.exists():
+            return status
+        try:
+            index = {**json.loads(top.read_text()), **index}
+        except ValueError:
+            pass
+    top.write_text(json.dumps(index, indent=2))
     return status
 
 
