@@ -63,3 +63,17 @@ def test_same_request_same_switch_everywhere(pair):
     a, b = pair
     s1, s2 = GaitSchedule(a, 0.3), GaitSchedule(a, 0.3)
     assert s1.request(2.01, b) == s2.request(2.01, b)
+
+
+def test_boundary_after_is_where_a_request_switches(pair):
+    """boundary_after: the next heel strike of the active segment, and which heel it is."""
+    a, b = pair
+    sch = GaitSchedule(a, 0.0)
+    assert sch.boundary_after(1.2) == (pytest.approx(1.5), 1)       # a right heel strike
+    assert sch.boundary_after(1.5) == (pytest.approx(2.0), 0)       # strictly after
+    t_sw = sch.request(1.2, b)
+    assert t_sw == pytest.approx(1.5)
+    # after the switch the boundaries are the new synergy's half periods from it
+    t, parity = sch.boundary_after(1.6)
+    assert t == pytest.approx(1.5 + b.period / 2) and parity == 0
+    assert sch.request(1.6, a) == pytest.approx(t)
