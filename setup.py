@@ -29,6 +29,7 @@ ENTRY_POINTS = [
     'plant_simulator = biped_control.nodes.plant_simulator:main',
     'transducer_feedback = biped_control.nodes.transducer_feedback:main',
     'compensator = biped_control.nodes.compensator:main',
+    'synergy_replanner = biped_control.nodes.synergy_replanner:main',
     'launch_graph = biped_control.run.launch_graph:main',
     # the scenario and recorder of launch_graph as one process, for launch/graph.launch.py
     'graph_scenario = biped_control.nodes.scenario:main',

@@ -23,3 +23,10 @@ graph:
   synergy_library: []       # synergy files of other (S, T) that gait_change may select
   gait_change: null         # change S and T while walking, e.g. {t: 3.0, S: 0.9, T: 1.0}: every
                             # generator switches at the next step boundary after t
+  replanner: null           # the synergy_replanner (eqs. 40-67): a new ideal synergy for a large
+                            # deviation and the return to this (S, T) by eq. 45, e.g.
+                            # {library: out/synergy/library/index.json, threshold: 0.05}
+                            # (synthesize_gait --library writes it; threshold: RMS rad of the
+                            # external angles' deviation; also margin_threshold, window,
+                            # min_samples, return_steps, lead, c0, c1: the node's parameters);
+                            # every gait follower then holds the library's synergies

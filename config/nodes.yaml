@@ -65,3 +65,8 @@
 /**/servo_frontal:
   ros__parameters:
     joint: frontal
+# synergy_replanner (optional: graph.replanner): give every gait follower the library too,
+# -p synergy_library:=out/synergy/library/index.json (README, "Node by node").
+/**/synergy_replanner:
+  ros__parameters:
+    library: out/synergy/library/index.json   # synthesize_gait --library

@@ -57,6 +57,22 @@ def plan(compensation: str = 'transducer') -> dict[str, tuple[str, dict]]:
     return {name: (mod, params) for mod, _, name, params in node_plan(cfg)}
 
 
+#: The library nodes.yaml gives the synergy_replanner (the optional node of graph.replanner).
+REPLANNER_LIBRARY = 'out/synergy/library/index.json'
+
+
+def optional_nodes() -> dict[str, tuple[str, dict]]:
+    """Return the nodes a graph file adds when enabled (graph.replanner), as plan() does.
+
+    Only the nodes themselves: the followers' synergy_library that the replanner needs is
+    given by hand node by node (README).
+    """
+    cfg = load_graph_config(None)
+    cfg['replanner'] = {'library': REPLANNER_LIBRARY}
+    base = plan()
+    return {name: (mod, params) for mod, _, name, params in node_plan(cfg) if name not in base}
+
+
 def defaults(module: str) -> dict:
     """Return {parameter: declared default} of a node module (its PARAMS)."""
     mod = importlib.import_module(f'biped_control.nodes.{module}')
@@ -71,7 +87,7 @@ def effective(name: str, secs: dict) -> dict:
 def problems(secs: dict) -> list[str]:
     """Return what is wrong with a parsed params file (empty when nothing is)."""
     out = []
-    nodes = plan()
+    nodes = {**plan(), **optional_nodes()}
     for name, params in secs.items():
         if 'use_sim_time' in params:
             out.append(f'{name}: sets use_sim_time (no node runs on sim time)')
@@ -137,7 +153,7 @@ def test_readme_names_every_node() -> None:
     text = (REPO / 'README.md').read_text()
     start = text.index('## Node by node')
     section = text[start:text.index('\n## ', start + 1)]
-    for name, (mod, _) in plan().items():
+    for name, (mod, _) in {**plan(), **optional_nodes()}.items():
         assert f'`{mod}`' in section, mod
         if name.startswith(('fg_', 'servo_')):
             assert name.split('_')[0] + '_<joint>' in section and name.split('_', 1)[1] \

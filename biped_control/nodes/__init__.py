@@ -28,7 +28,8 @@ import sys as _sys
 
 #: The executables of the nodes (setup.py's console scripts).
 EXECUTABLES = ('function_generator', 'load_feedforward', 'joint_servo', 'plant_simulator',
-               'transducer_feedback', 'compensator')
+               'transducer_feedback', 'compensator',
+               'synergy_replanner')
 
 
 def _quiet_exit(signum, frame):            # pragma: no cover - runs in a child process

@@ -93,7 +93,7 @@ PARAMS = (
     ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
                   lo=0.0, hi=1e9, read_only=True),
     ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
-                  'gait_command may select', read_only=True),
+                  'gait_command may select (an index.json: its files)', read_only=True),
 )
 
 _LOADED = FEEDBACK_FIELDS.index('all_loaded')

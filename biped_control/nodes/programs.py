@@ -45,7 +45,7 @@ PROGRAM_PARAMS = (
     ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
                   lo=0.0, hi=1e9, read_only=True),
     ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
-                  'gait_command may select', read_only=True),
+                  'gait_command may select (an index.json: its files)', read_only=True),
     ParameterSpec('window', 0.2, 'length (s) of the program published ahead of the clock',
                   lo=0.005, hi=10.0),
     ParameterSpec('points', 41, 'points per published window (every 5 ms by default)',
@@ -69,10 +69,39 @@ def grid_start(now_ns: int, period: float) -> float:
     return (now_ns // p) * p * 1e-9
 
 
+def library_files(entries: str) -> list:
+    """Return the synergy files of a comma-separated ``synergy_library`` parameter.
+
+    An entry ending in ``.json`` is a library index (``synthesize_gait --library``, the
+    synergy_replanner's library): it stands for the files of its plausible points.  Raises
+    ValueError naming an index that cannot be read.
+    """
+    out = []
+    for e in (x.strip() for x in entries.split(',')):
+        if not e:
+            continue
+        if e.endswith('.json'):
+            from ..synthesis.replanning import SynergyLibrary
+            try:
+                lib = SynergyLibrary.from_index(e)
+            except (OSError, KeyError, TypeError, ValueError) as exc:
+                raise ValueError(f'synergy_library: {e}: {type(exc).__name__}: {exc}') from None
+            out += [str(q.path) for q in lib.points if q.available]
+        else:
+            out.append(e)
+    return out
+
+
 def make_schedule(node) -> tuple:
-    """Return (GaitSchedule of the node's synergy from t0, the synergy library)."""
-    paths = [p.strip() for p in node.p['synergy_library'].split(',') if p.strip()]
-    return GaitSchedule(node.synergy, node.p['t0']), [load_synergy(p) for p in paths]
+    """Return (GaitSchedule of the node's synergy from t0, the synergy library).
+
+    A library synergy of the node's own (S, T) is left out: a gait command back to it plays
+    the node's synergy_file.
+    """
+    own = (node.synergy.meta['S'], node.synergy.meta['T'])
+    lib = [load_synergy(p) for p in library_files(node.p['synergy_library'])]
+    lib = [s for s in lib if abs(s.meta['S'] - own[0]) > 1e-6 or abs(s.meta['T'] - own[1]) > 1e-6]
+    return GaitSchedule(node.synergy, node.p['t0']), lib
 
 
 def now_ns(node) -> int | None:

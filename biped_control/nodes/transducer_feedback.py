@@ -75,7 +75,7 @@ PARAMS = (
     ParameterSpec('t0', 0.0, 'clock time (s) of the first left heel strike: the gait start',
                   lo=0.0, hi=1e9, read_only=True),
     ParameterSpec('synergy_library', '', 'comma-separated synergy files of other (S, T) that '
-                  'gait_command may select', read_only=True),
+                  'gait_command may select (an index.json: its files)', read_only=True),
     ParameterSpec('sync', False, 'compute a tick only with the foot_forces stamped with it '
                   '(lock-step); false: with the newest', read_only=True),
 )

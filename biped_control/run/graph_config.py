@@ -37,7 +37,8 @@ LEG_AND_TRUNK = COORDS   # one function generator and one servo per drive
 GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'feedforward',
               'compensation', 'bandwidth_hz', 'frontal_bandwidth_hz', 'out', 'bag',
               'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
-              'stall_timeout', 'sensor_delay')
+              'stall_timeout', 'sensor_delay',
+              'replanner')
 
 
 #: Wall time (s) without a tick after which a graph that has started counts as hung (the
@@ -93,6 +94,7 @@ def load_graph_config(path: str | None) -> dict:
             cfg['gait_change'] = {'t': get(change, 't', gp, lo=0.0, hi=1e6),
                                   'S': get(change, 'S', gp, lo=0.0, lo_open=True, hi=5.0),
                                   'T': get(change, 'T', gp, lo=0.0, lo_open=True, hi=20.0)}
+        cfg['replanner'] = _replanner(g)
         steps = get(g, 'steps', 'graph', 'int', lo=0, hi=100000, default=0)
         cfg['steps'] = steps
         push = g.get('push')
@@ -118,6 +120,44 @@ def load_graph_config(path: str | None) -> dict:
     return cfg
 
 
+#: The keys of ``graph.replanner`` (the synergy_replanner node's parameters, ranges as its own).
+REPLANNER_KEYS = {'library': ('str', None, None), 'threshold': ('float', 0.0, 10.0),
+                  'margin_threshold': ('float', 0.0, 10.0), 'window': ('float', 0.01, 1.0),
+                  'min_samples': ('int', 2, 10000), 'return_steps': ('int', 1, 100),
+                  'lead': ('float', 0.002, 1.0), 'c0': ('float', 0.0, 1e6),
+                  'c1': ('float', 0.0, 1e6)}
+
+
+def _replanner(g: dict) -> dict | None:
+    """Return ``graph.replanner`` checked (None: no replanner); ``library`` is required.
+
+    ``library``: the library's index.json (``synthesize_gait --library``) or a list of
+    synergy files; the other keys are the synergy_replanner's parameters (its defaults when
+    absent).
+    """
+    r = g.get('replanner')
+    if r is None:
+        return None
+    rp = 'graph.replanner'
+    get(g, 'replanner', 'graph', 'map')
+    _unknown_keys(r, tuple(REPLANNER_KEYS), rp)
+    lib = r.get('library')
+    if isinstance(lib, (list, tuple)):
+        if not lib or not all(isinstance(x, str) and x for x in lib):
+            raise ConfigError(f'{rp}.library: must be an index file or a list of synergy files')
+        lib = ','.join(lib)
+    elif not isinstance(lib, str) or not lib.strip():
+        raise ConfigError(f'{rp}.library: missing: the index.json of synthesize_gait --library, '
+                          'or a list of synergy files')
+    out = {'library': lib}
+    for k, (kind, lo, hi) in REPLANNER_KEYS.items():
+        if k != 'library' and k in r:
+            out[k] = get(r, k, rp, kind, lo=lo, hi=hi)
+    if out.get('c0') == 0.0 and out.get('c1') == 0.0:
+        raise ConfigError(f'{rp}: c0 and c1 must not both be zero (eq. 41)')
+    return out
+
+
 def clock_every(cfg: dict) -> int:
     """Return the plant's ``clock_every``: /clock every ``clock_period`` s (at least every tick).
 
@@ -134,6 +174,10 @@ def node_plan(cfg: dict) -> list:
     # feedback blocks run on those stamps, and the program publishers on /clock messages
     common = {'synergy_file': cfg['synergy_file'], 'use_sim_time': False}
     library = {'synergy_library': ','.join(cfg.get('synergy_library', []))}
+    if cfg.get('replanner'):   # every follower must hold the library's synergies (an index
+        # in synergy_library stands for its available files: nodes.programs.library_files)
+        library['synergy_library'] = ','.join(list(cfg.get('synergy_library', []))
+                                              + [cfg['replanner']['library']])
     servo = {'bandwidth_hz': cfg['bandwidth_hz'],
              'frontal_bandwidth_hz': cfg['frontal_bandwidth_hz']}
     plan = [('plant_simulator', 'PlantSimulator', 'plant_simulator',
@@ -162,12 +206,20 @@ def node_plan(cfg: dict) -> list:
         plan.append(('compensator', 'CompensatorNode', 'compensator',
                      {**common, **library, 'mode': cfg['compensation'],
                       'sync': cfg['timing'] == 'lockstep'}))
+    if cfg.get('replanner'):
+        # an observer: it reads every tick (the plant starts once it is matched) and sends
+        # gait commands ahead of their stamps; the plant never waits for it
+        plan[0][3]['start_state_subscribers'] += 1
+        plan.append(('synergy_replanner', 'SynergyReplanner', 'synergy_replanner',
+                     {**common, **cfg['replanner'],
+                      'synergy_library': ','.join(cfg.get('synergy_library', []))}))
     return plan
 
 
 #: The nodes that subscribe ``gait_command`` (the scenario waits for all of them).
 GAIT_FOLLOWERS = ('function_generator', 'load_feedforward', 'transducer_feedback',
-                  'compensator')
+                  'compensator',
+                  'synergy_replanner')
 
 
 def check_graph(cfg: dict) -> None:
@@ -176,7 +228,8 @@ def check_graph(cfg: dict) -> None:
     Raises ValueError (ConfigError) naming the key: a synergy file that is missing, corrupt
     or holds NaN (nodes.common.load_synergy), a control_period that is no multiple of the
     model time step, a push on a body the model lacks or beyond ``limits.max_push_force``, a
-    gait change to an (S, T) that no synergy of the library has.
+    gait change to an (S, T) that no synergy of the library has, a replanner library that
+    cannot be read or does not cover the nominal (S, T).
     """
     import mujoco
 
@@ -214,3 +267,25 @@ def check_graph(cfg: dict) -> None:
         have = ', '.join(f"(S={s.meta['S']:g}, T={s.meta['T']:g})" for s in syns)
         raise ConfigError(f"graph.gait_change: no synergy for S={gc['S']:g}, T={gc['T']:g} "
                           f'in synergy_file and synergy_library (have {have})')
+    if cfg.get('replanner'):
+        _check_replanner(cfg, syns[0], bm, load_synergy)
+
+
+def _check_replanner(cfg: dict, nominal, bm, load_synergy) -> None:
+    """Check ``graph.replanner``: a readable library for this biped that covers the nominal."""
+    from ..synthesis.replanning import SynergyLibrary
+    spec = cfg['replanner']['library']
+    try:
+        lib = SynergyLibrary.from_index(spec) if spec.endswith('.json') else \
+            SynergyLibrary.from_files(spec.split(','))
+        cov = lib.coverage()
+        for q in lib.points:
+            if q.available:
+                load_synergy(str(q.path)).check_biped(bm.params, 'config/biped.yaml')
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f'graph.replanner.library: {exc}') from None
+    p0 = (float(nominal.meta['S']), float(nominal.meta['T']))
+    if not cov.contains(p0):
+        raise ConfigError(f'graph.replanner.library: the nominal S = {p0[0]:g}, T = {p0[1]:g} '
+                          f'lies outside its coverage (S {cov.S_range[0]:g}..'
+                          f'{cov.S_range[1]:g}, T {cov.T_range[0]:g}..{cov.T_range[1]:g})')

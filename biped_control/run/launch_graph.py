@@ -310,6 +310,9 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
                'switch_times': {n.get_name(): n.switch_time for n in nodes
                                 if getattr(n, 'switch_time', None) is not None},
                'executor': type(ex).__name__}
+        replanned = [n.record() for n in nodes if hasattr(n, 'record')]
+        if replanned:                 # the synergy_replanner's decisions and commands
+            res['replanner'] = replanned[0]
         if interrupted:
             res.update(status=130, reason='interrupted')
         elif stop.result() != 'done':
