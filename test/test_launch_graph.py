@@ -60,3 +60,54 @@ def test_missing_synergy_exits_2(tmp_path, capsys):
     p.write_text(yaml.safe_dump(data))
     assert main(['--config', str(p)]) == 2
     assert 'synthesize_gait' in capsys.readouterr().err
+
+
+def test_replanner_in_the_plan_when_enabled(tmp_path):
+    """graph.replanner: the node joins the plan; every follower holds the library."""
+    from biped_control.run.graph_config import GAIT_FOLLOWERS
+    data = yaml.safe_load(default_config_path('graph.yaml').read_text())
+    assert data['graph']['replanner'] is None            # off in the shipped graph
+    base = node_plan(load_graph_config(None))
+    data['graph']['replanner'] = {'library': 'lib/index.json', 'threshold': 0.03,
+                                  'return_steps': 3}
+    data['graph']['synergy_library'] = ['other.npz']
+    p = tmp_path / 'graph.yaml'
+    p.write_text(yaml.safe_dump(data))
+    cfg = load_graph_config(str(p))
+    assert cfg['replanner'] == {'library': 'lib/index.json', 'threshold': 0.03,
+                                'return_steps': 3}
+    plan = {n: (mod, prm) for mod, _, n, prm in node_plan(cfg)}
+    assert len(plan) == len(base) + 1
+    mod, prm = plan['synergy_replanner']
+    assert mod == 'synergy_replanner' and mod in GAIT_FOLLOWERS
+    assert prm['library'] == 'lib/index.json' and prm['threshold'] == 0.03
+    assert prm['synergy_library'] == 'other.npz' and prm['use_sim_time'] is False
+    for name, (mod, prm) in plan.items():
+        if mod in GAIT_FOLLOWERS and mod != 'synergy_replanner':
+            assert prm['synergy_library'] == 'other.npz,lib/index.json', name
+    # the plant waits for its subscription at the start, never for its answers
+    plant = plan['plant_simulator'][1]
+    assert plant['start_state_subscribers'] == dict(
+        (n, prm) for _, _, n, prm in base)['plant_simulator']['start_state_subscribers'] + 1
+    # a list of files is a library too
+    data['graph']['replanner'] = {'library': ['a.npz', 'b.npz']}
+    p.write_text(yaml.safe_dump(data))
+    assert load_graph_config(str(p))['replanner'] == {'library': 'a.npz,b.npz'}
+
+
+@pytest.mark.parametrize('value, match', [
+    ({'threshold': 0.1}, 'graph.replanner.library: missing'),
+    ({'library': 'x.json', 'treshold': 0.1}, 'unknown key'),
+    ({'library': 'x.json', 'return_steps': 0}, 'graph.replanner.return_steps'),
+    ({'library': 'x.json', 'lead': 0.0}, 'graph.replanner.lead'),
+    ({'library': 'x.json', 'c0': 0.0, 'c1': 0.0}, 'c0 and c1'),
+    ('x.json', 'graph.replanner: must be a mapping'),
+])
+def test_bad_replanner_names_the_key(tmp_path, value, match):
+    """A bad graph.replanner fails at load with the key in the message."""
+    data = yaml.safe_load(default_config_path('graph.yaml').read_text())
+    data['graph']['replanner'] = value
+    p = tmp_path / 'graph.yaml'
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=match):
+        load_graph_config(str(p))
