@@ -177,6 +177,9 @@ def test_the_return_to_nominal_by_eq45(library):
         assert b.t_switch > a.t_switch
         assert b.stamp > a.t_switch                # stamped after the switch before it
     assert block.current(6.0) == NOMINAL and block.lam(6.0) == 1.0 and not block.plan
+    # then hold_steps (2) steps without a trigger, whatever the deviation
+    end = sent[-1].t_switch + 0.5
+    assert block.hold_until == pytest.approx(end + 2 * 0.5, abs=0.003)
     assert block.lam(sent[0].t_switch + 0.01) == 0.0
     assert block.counters['commands'] == len(dedup) and block.counters['late_commands'] == 0
 

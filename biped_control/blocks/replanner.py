@@ -90,15 +90,18 @@ class ReplannerParams:
     """The replanning block's settings (the synergy_replanner node's parameters).
 
     ``threshold``: RMS of beta - beta* over the window (rad) that triggers a replanning (0:
-    no deviation trigger); ``margin_threshold``: a stability margin below it triggers (0:
-    off); ``window``: s of flat single support the RMS and eqs. 53-57 use; ``min_samples``:
-    the fewest samples of a window; ``return_steps``: eq. 45's lambda goes from 0 to 1 over
-    this many steps; ``lead``: s a gait_command is sent ahead of its stamp; ``c0``, ``c1``:
-    eq. 41's weights of the angle and rate deviations; ``margin_age``: s a margin reading
-    stays valid.
+    no deviation trigger; the shipped level gait stays below 0.013 rad, the default 0.02 is
+    above it: docs/bench/replanner.md); ``margin_threshold``: a stability margin below it
+    triggers (0: off); ``window``: s of flat single support the RMS and eqs. 53-57 use;
+    ``min_samples``: the fewest samples of a window; ``return_steps``: eq. 45's lambda goes
+    from 0 to 1 over this many steps; ``lead``: s a gait_command is sent ahead of its stamp;
+    ``c0``, ``c1``: eq. 41's weights of the angle and rate deviations; ``margin_age``: s a
+    margin reading stays valid; ``hold_steps``: steps after a return to p° during which
+    nothing triggers (the rest of the same deviation would otherwise restart the excursion
+    the return just ended).
     """
 
-    threshold: float = 0.05
+    threshold: float = 0.02
     margin_threshold: float = 0.0
     window: float = 0.1
     min_samples: int = 10
@@ -107,6 +110,7 @@ class ReplannerParams:
     c0: float = 1.0
     c1: float = 0.1
     margin_age: float = 0.1
+    hold_steps: int = 2
 
     def __post_init__(self):
         """Check the values."""
@@ -116,6 +120,8 @@ class ReplannerParams:
                 raise ValueError(f'{k} must be finite and >= 0, got {v}')
         if not self.window > 0 or not self.lead > 0:
             raise ValueError(f'window and lead must be positive, got {self.window}, {self.lead}')
+        if self.hold_steps < 0:
+            raise ValueError(f'hold_steps must be >= 0, got {self.hold_steps}')
         if self.min_samples < 2 or self.return_steps < 1:
             raise ValueError(f'min_samples must be >= 2 and return_steps >= 1, got '
                              f'{self.min_samples}, {self.return_steps}')
@@ -199,6 +205,7 @@ class Replanner:
         self.deviation = 0.0
         self.margin = None                 # (t, smaller margin)
         self.plan: list = []
+        self.hold_until = -math.inf        # no trigger before this clock time (hold_steps)
         self.decisions: list = []
         self.history: list = []            # every command handed out (Command)
         self.counters = {'ticks': 0, 'window_ticks': 0, 'triggers': 0, 'decisions': 0,
@@ -292,7 +299,8 @@ class Replanner:
 
     def triggered(self, t: float) -> str:
         """Return why a replanning is due now ('' if none): the deviation, or the margin."""
-        if self.plan or self.suspended or len(self._buf) < self.p.min_samples:
+        if self.plan or self.suspended or len(self._buf) < self.p.min_samples \
+                or t < self.hold_until:
             return ''
         if self.p.threshold > 0 and self.deviation > self.p.threshold:
             return f'deviation {self.deviation:.4f} rad > threshold {self.p.threshold:g}'
@@ -449,6 +457,7 @@ class Replanner:
             if t >= last.t_switch + syn.period / 2:
                 self.plan = []
                 self._buf.clear()
+                self.hold_until = t + self.p.hold_steps * syn.period / 2
 
     # -- gait commands from elsewhere --------------------------------------------------------
 

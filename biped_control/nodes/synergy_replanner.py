@@ -79,6 +79,8 @@ PARAMS = (
                   lo=2, hi=10000, read_only=True),
     ParameterSpec('return_steps', _D.return_steps, 'eq. 45: lambda from 0 to 1 over this many '
                   'steps', lo=1, hi=100),
+    ParameterSpec('hold_steps', _D.hold_steps, 'steps after a return to p° during which '
+                  'nothing triggers', lo=0, hi=1000),
     ParameterSpec('lead', _D.lead, 'seconds of sim time a gait_command is sent ahead of its '
                   'stamp', lo=0.002, hi=1.0),
     ParameterSpec('c0', _D.c0, 'eq. 41 weight of the angle deviation', lo=0.0, hi=1e6),
@@ -160,7 +162,7 @@ class SynergyReplanner(BipedNode):
         return ReplannerParams(threshold=p['threshold'], margin_threshold=p['margin_threshold'],
                                window=p['window'], min_samples=p['min_samples'],
                                return_steps=p['return_steps'], lead=p['lead'], c0=p['c0'],
-                               c1=p['c1'])
+                               c1=p['c1'], hold_steps=p['hold_steps'])
 
     def _on_set(self, params):
         """Apply a change of the run-time parameters to the block too."""

@@ -124,6 +124,7 @@ def load_graph_config(path: str | None) -> dict:
 REPLANNER_KEYS = {'library': ('str', None, None), 'threshold': ('float', 0.0, 10.0),
                   'margin_threshold': ('float', 0.0, 10.0), 'window': ('float', 0.01, 1.0),
                   'min_samples': ('int', 2, 10000), 'return_steps': ('int', 1, 100),
+                  'hold_steps': ('int', 0, 1000),
                   'lead': ('float', 0.002, 1.0), 'c0': ('float', 0.0, 1e6),
                   'c1': ('float', 0.0, 1e6)}
 
