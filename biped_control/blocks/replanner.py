@@ -203,6 +203,7 @@ class Replanner:
         self._buf = deque()
         self._half = None
         self.deviation = 0.0
+        self.max_deviation = 0.0           # the largest window RMS seen, rad
         self.margin = None                 # (t, smaller margin)
         self.plan: list = []
         self.hold_until = -math.inf        # no trigger before this clock time (hold_steps)
@@ -289,6 +290,7 @@ class Replanner:
                 self._buf.popleft()
             e = np.array([x[4] for x in self._buf])
             self.deviation = float(np.sqrt(np.mean(e * e)))
+            self.max_deviation = max(self.max_deviation, self.deviation)
         self._syn_now = m['syn']
         self._finish(t)
         return self.deviation
@@ -485,6 +487,7 @@ class Replanner:
         state = 'suspended' if self.suspended else ('returning' if self.plan else 'nominal')
         return {'S': f'{S:g}', 'T': f'{T:g}', 'lambda': f'{self.lam(t):g}',
                 'deviation_rad': f'{self.deviation:.5f}',
+                'max_deviation_rad': f'{self.max_deviation:.5f}',
                 'nominal': f'S {self.p_o[0]:g}, T {self.p_o[1]:g}',
                 'state': state,
                 'coverage': f'S {cov.S_range[0]:g}..{cov.S_range[1]:g}, T {cov.T_range[0]:g}'

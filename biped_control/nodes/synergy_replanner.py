@@ -262,6 +262,7 @@ class SynergyReplanner(BipedNode):
                 'commands': [{'sent': c.sent, 'stamp': c.stamp, 'S': c.S, 'T': c.T,
                               'lambda': c.lam, 't_switch': c.t_switch} for c in b.history],
                 'counters': {**self.counters, **b.counters},
+                'max_deviation': b.max_deviation,
                 'coverage': {'S_range': list(self.coverage.S_range),
                              'T_range': list(self.coverage.T_range),
                              'available': len(self.coverage.available)}}
