@@ -33,9 +33,10 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 
 from ..plant.model import COORDS
+from ..plant.simulation import TRANSDUCER_ORDER
 from ..stamps import split_ns, stamp_ns, stamp_seconds, valid_stamp_ns  # noqa: F401
 
 #: The control path (commands, states, feedback): reliable, so that lock-step loses nothing.
@@ -549,3 +550,32 @@ def count_sequence(node, ticks: TickSequence, ns: int) -> str:
     node.counters['resyncs'] = ticks.resyncs
     node.newest_ns = ticks.newest
     return kind
+
+
+def check_imu(msg: Imu) -> tuple[np.ndarray, np.ndarray] | str:
+    """Return (gyro (3,), unit quaternion w x y z (4,)) of an IMU message, or why not."""
+    o, w = msg.orientation, msg.angular_velocity
+    quat = np.array([o.w, o.x, o.y, o.z], float)
+    gyro = np.array([w.x, w.y, w.z], float)
+    if not (np.all(np.isfinite(quat)) and np.all(np.abs(gyro) <= RATE_LIMIT)):
+        return 'imu: NaN, inf or an implausible rate'
+    if valid_stamp_ns(msg.header.stamp) is None:
+        return 'imu: stamp before 0 or nanosec >= 1e9'
+    n = float(np.linalg.norm(quat))
+    if abs(n - 1.0) > 1e-3:
+        return f'imu: orientation is not a unit quaternion (|q| = {n:.3g})'
+    return gyro, quat / n
+
+
+def check_foot_forces(msg: JointState) -> np.ndarray | str:
+    """Return the six pad forces (TRANSDUCER_ORDER) of a foot_forces message, or why not."""
+    if list(msg.name) != list(TRANSDUCER_ORDER):
+        return f'foot_forces: names must be {list(TRANSDUCER_ORDER)}'
+    if len(msg.effort) != len(TRANSDUCER_ORDER):
+        return f'foot_forces: {len(msg.effort)} values, expected {len(TRANSDUCER_ORDER)}'
+    f = np.asarray(msg.effort, float)
+    if not np.all(np.abs(f) <= VALUE_LIMIT):
+        return 'foot_forces: NaN, inf or implausible forces'
+    if valid_stamp_ns(msg.header.stamp) is None:
+        return 'foot_forces: stamp before 0 or nanosec >= 1e9'
+    return f

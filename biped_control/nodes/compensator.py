@@ -60,8 +60,8 @@ from sensor_msgs.msg import Imu, JointState
 from ..blocks.compensation import CompensationParams, GyroCompensation
 from ..blocks.program import FunctionGenerators
 from ..plant.model import COORDS
-from .common import (BipedNode, check_joint_states, count_sequence, load_synergy,
-                     ParameterSpec, QOS_CONTROL, RATE_LIMIT, run_node, stamp_ns, stamp_seconds,
+from .common import (BipedNode, check_imu, check_joint_states, count_sequence, load_synergy,
+                     ParameterSpec, QOS_CONTROL, run_node, stamp_ns, stamp_seconds,
                      TickJoin, TickSequence, valid_stamp_ns, VALUE_LIMIT)
 from .programs import dominant, FEEDBACK_FIELDS, make_schedule, switch_to
 
@@ -143,17 +143,10 @@ class CompensatorNode(BipedNode):
 
     def on_imu(self, msg: Imu) -> None:
         """Keep the newest gyro rate and trunk orientation."""
-        o, w = msg.orientation, msg.angular_velocity
-        quat = np.array([o.w, o.x, o.y, o.z], float)
-        gyro = np.array([w.x, w.y, w.z], float)
-        if not (np.all(np.isfinite(quat)) and np.all(np.abs(gyro) <= RATE_LIMIT)):
-            return self.reject('imu: NaN, inf or an implausible rate')
-        if valid_stamp_ns(msg.header.stamp) is None:
-            return self.reject('imu: stamp before 0 or nanosec >= 1e9')
-        n = float(np.linalg.norm(quat))
-        if abs(n - 1.0) > 1e-3:
-            return self.reject(f'imu: orientation is not a unit quaternion (|q| = {n:.3g})')
-        self.imu = (gyro, quat / n)
+        checked = check_imu(msg)
+        if isinstance(checked, str):
+            return self.reject(checked)
+        self.imu = checked
         self._arrived('imu', msg, self.imu)
 
     def on_feedback(self, msg: JointState) -> None:

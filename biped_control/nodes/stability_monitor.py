@@ -68,11 +68,10 @@ from sensor_msgs.msg import Imu, JointState
 from ..blocks.margin import COEFFICIENT, MarginMonitor
 from ..blocks.transducer import LOAD_THRESHOLD
 from ..plant.model import BipedModel
-from ..plant.simulation import TRANSDUCER_ORDER
 from ..synthesis.stability import EDGE_SOURCES, FIELDS, PLANES, RULES
-from .common import (BipedNode, check_joint_states, count_sequence, load_synergy,
-                     ParameterSpec, QOS_CONTROL, RATE_LIMIT, run_node, stamp_ns, stamp_seconds,
-                     TickJoin, TickSequence, valid_stamp_ns, VALUE_LIMIT)
+from .common import (BipedNode, check_foot_forces, check_imu, check_joint_states,
+                     count_sequence, load_synergy, ParameterSpec, QOS_CONTROL, run_node,
+                     stamp_ns, stamp_seconds, TickJoin, TickSequence)
 from .programs import dominant, make_schedule, switch_to
 
 PARAMS = (
@@ -105,35 +104,6 @@ PARAMS = (
 def _coefficient_inside(p: dict) -> str | None:
     c = p['coefficient']
     return None if 0.0 < c < 1.0 else f'coefficient must lie in (0, 1), got {c}'
-
-
-def check_imu(msg: Imu) -> tuple[np.ndarray, np.ndarray] | str:
-    """Return (gyro (3,), unit quaternion w x y z (4,)) of an IMU message, or why not."""
-    o, w = msg.orientation, msg.angular_velocity
-    quat = np.array([o.w, o.x, o.y, o.z], float)
-    gyro = np.array([w.x, w.y, w.z], float)
-    if not (np.all(np.isfinite(quat)) and np.all(np.abs(gyro) <= RATE_LIMIT)):
-        return 'imu: NaN, inf or an implausible rate'
-    if valid_stamp_ns(msg.header.stamp) is None:
-        return 'imu: stamp before 0 or nanosec >= 1e9'
-    n = float(np.linalg.norm(quat))
-    if abs(n - 1.0) > 1e-3:
-        return f'imu: orientation is not a unit quaternion (|q| = {n:.3g})'
-    return gyro, quat / n
-
-
-def check_foot_forces(msg: JointState) -> np.ndarray | str:
-    """Return the six pad forces (TRANSDUCER_ORDER) of a foot_forces message, or why not."""
-    if list(msg.name) != list(TRANSDUCER_ORDER):
-        return f'foot_forces: names must be {list(TRANSDUCER_ORDER)}'
-    if len(msg.effort) != len(TRANSDUCER_ORDER):
-        return f'foot_forces: {len(msg.effort)} values, expected {len(TRANSDUCER_ORDER)}'
-    f = np.asarray(msg.effort, float)
-    if not np.all(np.abs(f) <= VALUE_LIMIT):
-        return 'foot_forces: NaN, inf or implausible forces'
-    if valid_stamp_ns(msg.header.stamp) is None:
-        return 'foot_forces: stamp before 0 or nanosec >= 1e9'
-    return f
 
 
 class StabilityMonitor(BipedNode):

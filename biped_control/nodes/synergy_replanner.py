@@ -52,8 +52,8 @@ import numpy as np
 from sensor_msgs.msg import Imu, JointState
 
 from ..blocks.replanner import Replanner, ReplannerParams
-from .common import (BipedNode, check_joint_states, count_sequence, load_synergy,
-                     ParameterSpec, QOS_CONTROL, RATE_LIMIT, run_node, stamp_msg, stamp_ns,
+from .common import (BipedNode, check_imu, check_joint_states, count_sequence, load_synergy,
+                     ParameterSpec, QOS_CONTROL, run_node, stamp_msg, stamp_ns,
                      TickSequence, valid_stamp_ns, VALUE_LIMIT)
 from .programs import library_files
 
@@ -173,17 +173,10 @@ class SynergyReplanner(BipedNode):
 
     def on_imu(self, msg: Imu) -> None:
         """Keep the newest gyro rate and trunk orientation (the anchor foot's tipping)."""
-        o, w = msg.orientation, msg.angular_velocity
-        quat = np.array([o.w, o.x, o.y, o.z], float)
-        gyro = np.array([w.x, w.y, w.z], float)
-        if not (np.all(np.isfinite(quat)) and np.all(np.abs(gyro) <= RATE_LIMIT)):
-            return self.reject('imu: NaN, inf or an implausible rate')
-        if valid_stamp_ns(msg.header.stamp) is None:
-            return self.reject('imu: stamp before 0 or nanosec >= 1e9')
-        n = float(np.linalg.norm(quat))
-        if abs(n - 1.0) > 1e-3:
-            return self.reject(f'imu: orientation is not a unit quaternion (|q| = {n:.3g})')
-        self.imu = (gyro, quat / n)
+        checked = check_imu(msg)
+        if isinstance(checked, str):
+            return self.reject(checked)
+        self.imu = checked
 
     def on_margin(self, msg: Vector3Stamped) -> None:
         """Keep the newest stability margin (z: the smaller of the two)."""

@@ -57,14 +57,13 @@ from sensor_msgs.msg import JointState
 from ..blocks.compensation import CompensationParams, TransducerCompensation
 from ..blocks.program import FunctionGenerators
 from ..plant.model import BipedModel, SIDES
-from ..plant.simulation import TRANSDUCER_ORDER
 from ..synergy_file import Synergy
 from ..synthesis.zmp import ZmpDynamics
 from ..blocks.transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
                                  moments_from_forces, solve_increments, unloaded_transducers)
-from .common import (BipedNode, check_joint_states, count_sequence,
+from .common import (BipedNode, check_foot_forces, check_joint_states, count_sequence,
                      load_synergy, ParameterSpec, QOS_CONTROL, run_node, stamp_ns,
-                     stamp_seconds, TickJoin, TickSequence, valid_stamp_ns, VALUE_LIMIT)
+                     stamp_seconds, TickJoin, TickSequence)
 from .programs import dominant, FEEDBACK_FIELDS, feedback_message, make_schedule, switch_to
 
 PARAMS = (
@@ -164,16 +163,10 @@ class TransducerFeedback(BipedNode):
 
     def on_forces(self, msg: JointState) -> None:
         """Keep the newest six pad forces (TRANSDUCER_ORDER, in effort); synced, by tick."""
-        if list(msg.name) != list(TRANSDUCER_ORDER):
-            return self.reject(f'foot_forces: names must be {list(TRANSDUCER_ORDER)}')
-        if len(msg.effort) != 6:
-            return self.reject(f'foot_forces: {len(msg.effort)} values, expected 6')
-        f = np.asarray(msg.effort, float)
-        if not np.all(np.abs(f) <= VALUE_LIMIT):
-            return self.reject('foot_forces: NaN, inf or implausible forces')
-        ns = valid_stamp_ns(msg.header.stamp)
-        if ns is None:
-            return self.reject('foot_forces: stamp before 0 or nanosec >= 1e9')
+        f = check_foot_forces(msg)
+        if isinstance(f, str):
+            return self.reject(f)
+        ns = stamp_ns(msg.header.stamp)
         if not self.p['sync']:
             self.forces = f
             return
