@@ -138,12 +138,15 @@ class Periodic:
         self.c = c[:harmonics + 1].copy()
         self.c[1:] *= 2.0
         self.k = 2 * np.pi * np.arange(harmonics + 1)
+        self._dc = {}                   # nu -> the coefficients of the nu-th derivative
 
     def __call__(self, u, nu: int = 0) -> np.ndarray:
         """Return the series or its nu-th derivative (with respect to u) at u."""
-        uu = np.asarray(u, dtype=float)
-        e = np.exp(1j * np.multiply.outer(uu, self.k))
-        return np.real(e @ (self.c * (1j * self.k) ** nu))
+        c = self._dc.get(nu)
+        if c is None:
+            c = self._dc[nu] = self.c * (1j * self.k) ** nu
+        e = np.exp(1j * np.multiply.outer(np.asarray(u, dtype=float), self.k))
+        return np.real(e @ c)
 
 
 def winter_curves(harmonics: int = 12) -> dict:

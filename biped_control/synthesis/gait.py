@@ -218,7 +218,10 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
     Its first three derivatives vanish at both ends, so that pieces joined with it are C3 and
     the Fourier series of the program converges fast (coefficients ~ k^-5).
     """
-    x = np.clip(x, 0.0, 1.0)
+    if isinstance(x, float):            # the integrators' scalar path, without numpy's overhead
+        x = 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
+    else:
+        x = np.clip(x, 0.0, 1.0)
     return x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3)
 
 
@@ -337,6 +340,12 @@ def leg_ik(dx: np.ndarray, dz: np.ndarray, l1: float, l2: float) -> tuple:
     return hip, knee, knee - hip
 
 
+# _series' 9 columns (q, q', q'' of hip, knee, ankle) for the left then the right leg, taken
+# to legs_all's (derivative, PROGRAM_JOINTS) order: (ankle, knee, hip) of each leg
+_LEGS_ORDER = np.array([[leg * 9 + nu * 3 + j for leg in (0, 1) for j in (2, 1, 0)]
+                        for nu in range(3)])
+
+
 @dataclass
 class _Plan:
     t: np.ndarray          # grid over one full period [0, T)
@@ -369,21 +378,19 @@ class LegProgram:
         self._a0 = c[0].real
         self._ab = np.concatenate([2 * c[1:].real, -2 * c[1:].imag], axis=0)   # (2K, 3)
         self._k = np.arange(1, harmonics + 1) * (2 * np.pi / self.T)
+        # [cos | sin] @ W gives (q, q', q'') side by side: one product per evaluation
+        K, k = harmonics, self._k[:, None]
+        a, b = self._ab[:K], self._ab[K:]
+        self._W = np.block([[a, k * b, -k ** 2 * a], [b, -k * a, -k ** 2 * b]])   # (2K, 9)
+        self._w0 = np.concatenate([self._a0, np.zeros(6)])
         self.harmonics = harmonics
         self.fit_error = float(np.max(np.abs(self._series(t)[0] - q_left)))
 
     def _series(self, t) -> tuple:
         """Return the left leg's (hip, knee, ankle) and two derivatives at times t."""
-        tt = np.asarray(t, dtype=float)
-        ph = np.multiply.outer(tt, self._k)              # (..., K)
-        cs, sn = np.cos(ph), np.sin(ph)
-        K = len(self._k)
-        a, b = self._ab[:K], self._ab[K:]
-        k = self._k
-        q = self._a0 + cs @ a + sn @ b
-        dq = sn @ (-k[:, None] * a) + cs @ (k[:, None] * b)
-        ddq = -(cs @ (k[:, None] ** 2 * a) + sn @ (k[:, None] ** 2 * b))
-        return q, dq, ddq
+        ph = np.multiply.outer(np.asarray(t, dtype=float), self._k)     # (..., K)
+        x = np.concatenate([np.cos(ph), np.sin(ph)], axis=-1) @ self._W + self._w0
+        return x[..., 0:3], x[..., 3:6], x[..., 6:9]
 
     def legs_all(self, t) -> tuple:
         """Return the six program joints (PROGRAM_JOINTS order) and their two derivatives at t.
@@ -391,13 +398,11 @@ class LegProgram:
         ``t`` may be a scalar (each of shape (6,)) or an array (each of shape (n, 6)).
         """
         tt = np.asarray(t, dtype=float)
-        both = np.stack([tt, tt + self.half], axis=-1)      # left, right (half a period later)
-        q, dq, ddq = self._series(both)                     # (..., 2, 3)
-        out = []
-        for x in (q, dq, ddq):
-            x = x[..., ::-1]                                # (ankle, knee, hip)
-            out.append(x.reshape(*x.shape[:-2], 6))
-        return tuple(out)
+        # left, right (half a period later); each leg's (hip, knee, ankle) with two derivatives
+        ph = np.multiply.outer(np.stack([tt, tt + self.half], axis=-1), self._k)   # (..., 2, K)
+        x = np.concatenate([np.cos(ph), np.sin(ph)], axis=-1) @ self._W + self._w0
+        x = x.reshape(*x.shape[:-2], 18)[..., _LEGS_ORDER]  # (..., 3, 6): (ankle, knee, hip) x 2
+        return x[..., 0, :], x[..., 1, :], x[..., 2, :]
 
     def legs(self, t, nu: int = 0) -> np.ndarray:
         """Return the six program joints (PROGRAM_JOINTS order) or their nu-th derivative at t."""

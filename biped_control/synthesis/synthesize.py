@@ -103,18 +103,22 @@ def write_outputs(syn: Synergy, prog, bm: BipedModel, folder: Path,
 
 
 def fig7_case(bm: BipedModel, gait: str = 'level', S: float = 1.0, T: float = 2.0,
-              gait_file: str | None = None, steps: int = 4, log=None) -> tuple:
+              gait_file: str | None = None, steps: int = 4, log=None,
+              y0: np.ndarray | None = None) -> tuple:
     """Return (Synergy, program) of Fig. 7's case, S = 1 and T = 2 s, by continuation in T.
 
     The repeatability solver starts from the solution at the gait's own period T0 and follows
     it in ``steps`` steps of T to the requested one (from rest, the unstable upper body of the
-    slow gait diverges before the gradient method can act).  The solution is returned even if
-    it breaks a plausibility bound (recorded in ``meta['implausible_because']``); it raises
-    SynthesisError if no periodic solution is found.
+    slow gait diverges before the gradient method can act).  ``y0``: the initial state Y0 of
+    an already known solution at (S, T0); the continuation then starts from it instead of
+    solving T0 again.  The solution is returned even if it breaks a plausibility bound
+    (recorded in ``meta['implausible_because']``); it raises SynthesisError if no periodic
+    solution is found.
     """
     spec = load_gait(gait, gait_file)
-    y0 = None
     Ts = np.linspace(spec.period, T, steps + 1)
+    if y0 is not None:
+        Ts = Ts[1:]
     for k, Tk in enumerate(Ts):
         syn, prog = synthesize_gait(bm, gait, S, float(Tk), gait_file, y0=y0,
                                     require_plausible=False, quick=k < len(Ts) - 1)

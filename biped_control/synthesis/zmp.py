@@ -95,6 +95,7 @@ _EXTERNAL_DEF = (('{a}_foot', 1), ('{a}_shank', 1), ('{a}_thigh', 1), ('pelvis',
 _I_PSI = COORDS.index('trunk_pitch')
 _I_THETA = COORDS.index('frontal')
 _IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+_EYE3 = np.eye(3)
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
@@ -164,6 +165,7 @@ class ZmpDynamics:
         self.anchor = 'l'
         self.anchor_pos = np.zeros(3)
         self._placed = False
+        self._rolling = {}              # (anchor, pivot) -> what _place_rolling needs of the foot
 
     # ------------------------------------------------------------------ placement
     def _set_pose(self, coords: np.ndarray, anchor: str, anchor_pos: np.ndarray) -> None:
@@ -276,9 +278,13 @@ class ZmpDynamics:
         m, d = self.m, self.data
         if anchor not in SIDES:
             raise ValueError(f"anchor must be 'l' or 'r', got {anchor!r}")
-        pf = self._pivot_point(anchor, pivot)
-        nf = self.bm.foot.nominal
-        r = 0.0 if pivot == 'sole' else float(self.bm.params.transducers.radius)
+        key = (anchor, pivot)
+        fixed = self._rolling.get(key)
+        if fixed is None:           # the pad point, its offset from the sole point, the radius
+            pf = self._pivot_point(anchor, pivot)
+            r = 0.0 if pivot == 'sole' else float(self.bm.params.transducers.radius)
+            fixed = self._rolling[key] = (pf, pf - self.bm.foot.nominal, r)
+        pf, off, r = fixed
         qpos = self._qpos
         qpos[self._q_adr] = c[self._src]
         qpos[0:7] = _IDENTITY_POSE
@@ -287,10 +293,9 @@ class ZmpDynamics:
         R = d.xmat[body].reshape(3, 3)
         rho = math.atan2(R[0, 2], R[0, 0])          # foot pitch about +y (toe down > 0)
         p0 = R @ pf + d.xpos[body]                   # pad centre with the base at the origin
-        target = np.array([anchor_pos[0] + (pf[0] - nf[0]) + r * rho,
-                           anchor_pos[1] + (pf[1] - nf[1]),
-                           anchor_pos[2] + (pf[2] - nf[2])])
-        self._Rb[:] = np.eye(3)
+        target = anchor_pos + off
+        target[0] += r * rho
+        self._Rb[:] = _EYE3
         self._xb[:] = target - p0
         qpos[0:3] = self._xb
         mujoco.mj_fwdPosition(m, d)
