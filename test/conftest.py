@@ -13,24 +13,68 @@
 # limitations under the License.
 
 
-"""Session-wide test setup: DDS isolation for rclpy tests, markers and the rclpy_context fixture.
+"""Session-wide test setup: DDS isolation for rclpy tests, markers, shared synergies, fixtures.
 
 At import time (before any test imports rclpy) every test session gets its own ROS domain, so
 concurrent sessions on one machine (other checkouts, CI jobs) never see each other's topics:
-``ROS_DOMAIN_ID`` is ``BIPED_TEST_DOMAIN_ID`` when set, else derived from the pid in 1..101
-(never 0, the default domain of interactive ROS work); discovery is confined to localhost.
+the base is ``BIPED_TEST_DOMAIN_ID`` when set, else derived from the controlling pytest's pid
+in 1..101 (never 0, the default domain of interactive ROS work); each pytest-xdist worker
+(``.ci/test`` runs ``-n auto``) takes the base plus its index, so the workers of one session
+never see each other either; discovery is confined to localhost.
+
+The synergies the tests walk are synthesized once per session, not once per worker: the first
+worker that needs one builds it into the session's shared temporary folder under a file lock,
+the others wait for it and load it (:func:`_shared_folder`).
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
-from typing import Iterator
+from pathlib import Path
+from typing import Callable, Iterator
 
 import pytest
 
-os.environ['ROS_DOMAIN_ID'] = os.environ.get('BIPED_TEST_DOMAIN_ID') or str(1 + os.getpid() % 101)
+
+def _domain_id() -> int:
+    """Return this process's ROS domain: the session's base plus the xdist worker's index."""
+    base = os.environ.get('BIPED_TEST_DOMAIN_ID') or os.environ.get('_BIPED_TEST_DOMAIN_BASE')
+    if not base:
+        base = str(1 + os.getpid() % 101)
+        os.environ['_BIPED_TEST_DOMAIN_BASE'] = base     # inherited by the xdist workers
+    worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
+    index = int(worker[2:]) if worker[2:].isdigit() else 0
+    return 1 + (int(base) - 1 + index) % 101
+
+
+os.environ['ROS_DOMAIN_ID'] = str(_domain_id())
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+
+def _shared_folder(tmp_path_factory, name: str, make: Callable[[Path], None]) -> Path:
+    """Return the session's folder ``name``, filled by ``make(folder)`` once for all workers.
+
+    Under pytest-xdist the workers' temporary folders share a parent, which is the session's;
+    without xdist the session's own temporary folder is used.  A lock file serializes the
+    workers; a ``.done`` marker says the folder is complete (a worker that failed in ``make``
+    leaves none, and the next one tries again).
+    """
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get('PYTEST_XDIST_WORKER'):
+        root = root.parent
+    folder = root / f'shared-{name}'
+    with open(root / f'shared-{name}.lock', 'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            if not (folder / '.done').exists():
+                folder.mkdir(exist_ok=True)
+                make(folder)
+                (folder / '.done').touch()
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+    return folder
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -64,17 +108,16 @@ def level_synergies(tmp_path_factory):
     from biped_control.plant.model import BipedModel
     from biped_control.synthesis.synthesize import synthesize_gait
 
-    bm = BipedModel()
-    folder = tmp_path_factory.mktemp('level')
-    out = {}
-    syn, _ = synthesize_gait(bm, 'level', 1.0)
-    out[1.0] = folder / 'level.npz'
-    syn.save(out[1.0])
-    # the gait change's target: 100 samples per half step (quick), which is all it needs
-    syn09, _ = synthesize_gait(bm, 'level', 0.9, y0=syn.meta['Y0'], quick=True)
-    out[0.9] = folder / 'level_S0.9.npz'
-    syn09.save(out[0.9])
-    return out
+    def make(folder):
+        bm = BipedModel()
+        syn, _ = synthesize_gait(bm, 'level', 1.0)
+        syn.save(folder / 'level.npz')
+        # the gait change's target: 100 samples per half step (quick), which is all it needs
+        syn09, _ = synthesize_gait(bm, 'level', 0.9, y0=syn.meta['Y0'], quick=True)
+        syn09.save(folder / 'level_S0.9.npz')
+
+    folder = _shared_folder(tmp_path_factory, 'level', make)
+    return {1.0: folder / 'level.npz', 0.9: folder / 'level_S0.9.npz'}
 
 
 @pytest.fixture(scope='session')
@@ -84,11 +127,13 @@ def synergy_file(tmp_path_factory):
     from biped_control.plant.model import BipedModel
     from biped_control.synthesis.synergy import synthesize
 
-    bm = BipedModel()
-    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat')), samples_per_half=60)
-    path = tmp_path_factory.mktemp('synergy') / 'level.npz'
-    syn.save(path)
-    return path
+    def make(folder):
+        bm = BipedModel()
+        syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat')),
+                            samples_per_half=60)
+        syn.save(folder / 'level.npz')
+
+    return _shared_folder(tmp_path_factory, 'coarse', make) / 'level.npz'
 
 
 @pytest.fixture(scope='session')
@@ -98,12 +143,13 @@ def synergy09_file(tmp_path_factory):
     from biped_control.plant.model import BipedModel
     from biped_control.synthesis.synergy import synthesize
 
-    bm = BipedModel()
-    syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat'), S=0.9),
-                        samples_per_half=60)
-    path = tmp_path_factory.mktemp('synergy') / 'level_S0.9.npz'
-    syn.save(path)
-    return path
+    def make(folder):
+        bm = BipedModel()
+        syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat'), S=0.9),
+                            samples_per_half=60)
+        syn.save(folder / 'level_S0.9.npz')
+
+    return _shared_folder(tmp_path_factory, 'coarse09', make) / 'level_S0.9.npz'
 
 
 @pytest.fixture

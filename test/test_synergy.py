@@ -157,9 +157,14 @@ def test_played_back_program_keeps_the_zmp_law(bm, solved, case):
 
 
 @pytest.mark.slow
-def test_fig7_case_S1_T2(bm):
-    """Fig. 7's case, S = 1 and T = 2 s: a periodic solution with a closed psi-theta curve."""
-    syn, prog = fig7_case(bm, steps=2)
+def test_fig7_case_S1_T2(bm, level_synergies):
+    """Fig. 7's case, S = 1 and T = 2 s: a periodic solution with a closed psi-theta curve.
+
+    The continuation in T starts from the session's solution at T0 and goes to 2 s in one
+    step (``synthesize_gait --fig7`` takes four from rest).
+    """
+    start = Synergy.load(level_synergies[1.0]).meta['Y0']
+    syn, prog = fig7_case(bm, steps=1, y0=start)
     assert syn.meta['solver']['J'] < 1e-8 and prog.T == 2.0
     assert _zmp_error(bm, syn).max() < 1e-3
     assert syn.meta['playback_zmp_error_m']['max'] < 1e-3

@@ -105,7 +105,7 @@ def test_no_solution_exits_1_with_the_reason(tmp_path):
 def test_library_on_a_tiny_grid(tmp_path):
     """--library: two quick synergies, their index and the coverage printed (eqs. 45-67)."""
     from biped_control.synthesis.replanning import SynergyLibrary
-    r = _run('--gait', 'none', '--library', '--library-gait', 'level', '--library-S',
+    r = _run('--gait', 'none', '--library', '--library-gait', 'level_flat', '--library-S',
              '0.95:1.0:2', '--library-T', '0.987:0.987:1', '--out', str(tmp_path), '-q')
     assert r.returncode == 0, r.stderr
     assert 'library coverage: 2 of 2 grid points plausible; S 0.95..1, T 0.987..0.987 s' \
