@@ -181,6 +181,27 @@ def test_connection_equations_are_exact_and_solvable(zd, anchor):
         np.testing.assert_allclose(zd.zmp_point(0.0)[:2], p[:2], atol=1e-10)
 
 
+@pytest.mark.parametrize('anchor', ['l', 'r'])
+@pytest.mark.parametrize('pivot', ['flat', 'heel', 'toe'])
+def test_moment_sensitivities_are_the_inverse_dynamics_differences(zd, anchor, pivot):
+    """D = dM/dcoords'' from one call equals the moment changes of unit accelerations."""
+    q, dq, ddq = _trajectory(4)
+    rng = np.random.default_rng(4)
+    ap = (0.2, 0.1, 0.0)
+    p = (0.25, 0.1, 0.0)
+    for t in (0.2, 0.9):
+        M, D = zd.moment_sensitivities(q(t), dq(t), ddq(t)[:6], p, anchor, ap, pivot)
+        base = np.concatenate([ddq(t)[:6], [0.0, 0.0]])
+        zd.place(q(t), dq(t), base, anchor, ap, pivot)
+        np.testing.assert_allclose(M, zd.zmp_moments(p), rtol=1e-12, atol=1e-9)
+        for _ in range(3):                      # any acceleration: M + D u (affine, exact)
+            u = rng.normal(size=8) * 3.0
+            zd.place(q(t), dq(t), base + u, anchor, ap, pivot)
+            np.testing.assert_allclose(M + D @ u, zd.zmp_moments(p), rtol=1e-9, atol=1e-8)
+        _, Q = zd.connection_equations(q(t), dq(t), ddq(t)[:6], p, anchor, ap, pivot)
+        np.testing.assert_allclose(D[:, 6:], Q, rtol=1e-12, atol=1e-12)
+
+
 def test_solve_accelerations_reports_a_singular_system(bm):
     """A singular Q raises LinAlgError naming the problem."""
     class Singular(ZmpDynamics):

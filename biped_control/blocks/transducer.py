@@ -292,24 +292,16 @@ def acceleration_sensitivities(zd: ZmpDynamics, coords: Sequence[float],
 
     ``p`` (default ``anchor_pos``, the anchor's N) is the point the moments are taken about; it
     must be the point the transducer increments refer to.  From
-    :meth:`ZmpDynamics.connection_equations`: the psi'', theta'' columns are ``Q``; the six leg
-    columns are differences of ``M0`` for unit leg accelerations (exact: ``M0`` is affine in
-    them, so the velocity terms cancel).  Then ``dM/dbeta'' = dM/dcoords'' B^-1`` (eqs. 25-26;
-    columns of the chosen betas, which leave xi'' = 0).  Cost: 7 inverse-dynamics calls.
+    :meth:`ZmpDynamics.moment_sensitivities`: dM/dcoords'' of all eight coordinates from one
+    inverse-dynamics call (exact: the moments are affine in the accelerations; its psi'',
+    theta'' columns are the ``Q`` of eq. 1).  Then ``dM/dbeta'' = dM/dcoords'' B^-1`` (eqs.
+    25-26; columns of the chosen betas, which leave xi'' = 0).
     """
     idx = beta_indices(betas)
     B = zd.external_matrix(anchor)
     dc = np.zeros(len(COORDS)) if dcoords is None else np.asarray(dcoords, float)
     pp = np.asarray(anchor_pos if p is None else p, dtype=float)
-    dd = np.zeros(6)
-    M0, Q = zd.connection_equations(coords, dc, dd, pp, anchor, anchor_pos)
-    D = np.zeros((2, len(COORDS)))
-    D[:, 6:] = Q
-    for j in range(6):
-        dd[:] = 0.0
-        dd[j] = 1.0
-        Mj, _ = zd.connection_equations(coords, dc, dd, pp, anchor, anchor_pos)
-        D[:, j] = Mj - M0
+    _, D = zd.moment_sensitivities(coords, dc, np.zeros(6), pp, anchor, anchor_pos)
     Binv = np.linalg.inv(B)
     n8 = len(COORDS)
     if np.abs(Binv[n8:, idx]).max(initial=0.0) > 1e-12:

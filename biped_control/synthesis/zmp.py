@@ -403,6 +403,28 @@ class ZmpDynamics:
         Q = L2 @ (H[0:6] @ self._G[:, _I_PSI:_I_THETA + 1])
         return M0, Q
 
+    def moment_sensitivities(self, coords: Sequence[float], dcoords: Sequence[float],
+                             dd_legs: Sequence[float], p: Sequence[float], anchor: str = 'l',
+                             anchor_pos: Sequence[float] = (0.0, 0.0, 0.0),
+                             pivot: str = 'flat') -> tuple[np.ndarray, np.ndarray]:
+        """Return (M, D): the moments (M_x, M_y) about ``p`` and D = dM/dcoords'' (2 x 8).
+
+        The moments at the leg accelerations ``dd_legs`` with psi'' = theta'' = 0, and their
+        derivatives with respect to all eight coordinate accelerations (COORDS order) from one
+        inverse-dynamics call: ``D = L H[0:6, :] G[:, 0:8]`` as :meth:`connection_equations`'
+        Q, whose two columns are D's last two.  Exact, the moments being affine in the
+        accelerations (eq. 1).
+        """
+        ddc = self._ddc
+        ddc[:6] = dd_legs
+        ddc[6:] = 0.0
+        self._place(np.asarray(coords, dtype=float), np.asarray(dcoords, dtype=float), ddc,
+                    anchor, np.asarray(anchor_pos, dtype=float), pivot)
+        H = self._H
+        mujoco.mj_fullM(self.m, self.data, H)
+        L2 = self._moment_map(np.asarray(p, dtype=float))
+        return L2 @ self._qfrc_inv[0:6], L2 @ (H[0:6] @ self._G[:, :len(COORDS)])
+
     def solve_accelerations(self, coords: Sequence[float], dcoords: Sequence[float],
                             dd_legs: Sequence[float], p: Sequence[float], anchor: str = 'l',
                             anchor_pos: Sequence[float] = (0.0, 0.0, 0.0),
