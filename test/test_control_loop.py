@@ -137,20 +137,21 @@ def test_transducer_increments_and_validity(bm, syn):
     """Eq. 35 about the nominal ZMP: CoP ahead of it gives M_y < 0; off when a pad unloads."""
     tc = compensation.TransducerCompensation(syn, bm)
     i = int(0.3 / syn.period * len(syn.t))                # single support on the left foot
-    sole = np.array(syn.anchor_pos[i])
-    p = syn.zmp[i]
-    pads = np.zeros((6, 3))
-    pads[:3, :2] = sole[:2] + np.array([[-0.095, 0.0], [0.12, 0.04], [0.12, -0.04]])
-    pads[3:, :2] = pads[:3, :2] + [0.5, -0.16]
+    assert syn.anchor[i] == 0
+    td = bm.params.transducers
+    pads = np.array([[-td.d1, 0.0], [td.d2, td.s], [td.d2, -td.s]])    # about N (Fig. 9)
+    p = syn.zmp[i, :2] - syn.anchor_pos[i, :2]
     F = np.array([300.0, 200.0, 200.0, 0.0, 0.0, 0.0])
-    dMx, dMy = tc.increments(i, F, pads, sole, np.eye(3))
-    cop = F @ pads / F.sum()
-    assert abs(dMy + (cop[0] - p[0]) * F.sum()) < 1e-9
-    assert abs(dMx - (cop[1] - p[1]) * F.sum()) < 1e-9
-    dM = tc.moments(0.3, i, 'l', F, pads, sole, np.eye(3))
+    values, unloaded = tc.block.feedback(i, 'l', F)
+    cop = F[:3] @ pads / F[:3].sum()
+    assert not unloaded and values[6] == 1.0
+    assert abs(values[3] + (cop[0] - p[0]) * F.sum()) < 1e-9           # dM_y
+    assert abs(values[2] - (cop[1] - p[1]) * F.sum()) < 1e-9           # dM_x
+    dM = tc.moments(0.3, i, 'l', F)
     assert np.all(np.isfinite(dM)) and np.abs(dM).max() > 0.0
     F[1] = 0.0
-    assert not tc.moments(0.3, i, 'l', F, pads, sole, np.eye(3)).any()
+    assert tc.block.feedback(i, 'l', F)[1] == ('B',)
+    assert not tc.moments(0.3, i, 'l', F).any()
 
 
 def test_run_rejects_bad_arguments(bm, syn):

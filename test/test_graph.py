@@ -364,11 +364,11 @@ def test_the_graph_reproduces_the_reference_loop_tick_for_tick(level_file, tmp_p
     """Composed lock-step graph against run.control_loop.run, the same Fig. 18 in one process.
 
     With ``program_knots`` the loop plays the program and K_j as the graph's servos do (cubic
-    Hermite between the published knots), and without the feedback blocks the joint states are
-    bit-identical at every tick.  With the shipped transducer path they agree to a few
-    hundredths of a degree over 2 s: the transducer block takes the pad positions from the
-    model's nominal foot geometry, the reference loop from the plant's measured pads
-    (docs/architecture.md) -- far less than a 10 % change of the servo gains moves them.
+    Hermite between the published knots); the joint states are then bit-identical at every
+    tick over 2 s (1000 ticks), without the feedback blocks and with the shipped transducer
+    path (the transducer node and the loop compute eqs. 35-39 with the same
+    blocks.transducer.TransducerBlock, the compensator node and the loop eq. 30 with the same
+    Compensator).
     """
     from biped_control.nodes.programs import PROGRAM_PARAMS
     from biped_control.run import control_loop
@@ -389,12 +389,9 @@ def test_the_graph_reproduces_the_reference_loop_tick_for_tick(level_file, tmp_p
         out[comp] = (np.asarray(run['q'][:n]), ref)
     q, ref = out['none']
     np.testing.assert_array_equal(q, ref['q'])                  # bit for bit, 1000 ticks
+    assert np.abs(out['transducer'][0] - q).max() > 1e-4        # the feedback acted
     q, ref = out['transducer']
-    d = np.degrees(np.abs(q - ref['q'])).max()
-    other = control_loop.run(syn, 2.0, control_dt=0.002, compensation='transducer',
-                             bandwidth_hz=6.0 * 1.1, program_knots=h)
-    d_other = np.degrees(np.abs(other['q'] - ref['q'])).max()
-    assert d < 0.05 and d < 0.1 * d_other, (d, d_other)
+    np.testing.assert_array_equal(q, ref['q'])
 
 
 @pytest.fixture(scope='module')

@@ -50,8 +50,8 @@ from numpy.typing import ArrayLike
 from ..plant.model import BipedModel, COORDS, SIDES
 from .program import _periodic_interp, FunctionGenerators
 from ..synergy_file import Synergy
-from .transducer import (acceleration_sensitivities, all_loaded, LOAD_THRESHOLD,
-                         perturbation_directions, SAGITTAL_BETAS, solve_increments)
+from .transducer import (LOAD_THRESHOLD, perturbation_directions, SAGITTAL_BETAS,
+                         TransducerBlock)
 
 
 def criterion(beta: ArrayLike, dbeta: ArrayLike, ddbeta: ArrayLike, beta_nom: ArrayLike,
@@ -339,55 +339,34 @@ class GyroCompensation:
 
 
 class TransducerCompensation:
-    """The pressure-feedback block of Fig. 18: eqs. 35-39, then eq. 30 (two increment types).
+    """The pressure-feedback path of Fig. 18: eqs. 35-39, then eq. 30 (two increment types).
 
-    The moment increments ``(dM_x, dM_y)`` are the moments of the measured vertical pad forces
-    about the nominal ZMP: eq. 35 with the reference point moved to the ZMP law, whose nominal
-    moments vanish (as in :func:`biped_control.blocks.transducer.increments`), written with the
-    measured pad positions ``M_x = sum (y_k - p_y) F_k``, ``M_y = -sum (x_k - p_x) F_k``; the
-    ZMP ``p`` is placed relative to
-    the measured sole point N of the anchor foot as the synergy places it relative to
-    ``anchor_pos``; both feet's pads count, so double support is included.  Eqs. 38-39 (Delta_1
-    corrected, :func:`blocks.transducer.solve_increments`) with the partial derivatives
-    precomputed along the synergy (:func:`acceleration_sensitivities` about the nominal ZMP)
-    give ``(dpsi'', dtheta'')``, and :meth:`Compensator.moments_from_increments` the moments
-    that cancel them (``gain = -1`` of that method, times ``params.gain``).  Valid only while
-    all three pads of the anchor foot are loaded (text after eq. 39); otherwise dM = 0.
+    The transducer block (:class:`biped_control.blocks.transducer.TransducerBlock`, the same
+    computation as the transducer_feedback node's) turns the six measured pad forces into
+    ``(dpsi'', dtheta'')`` (eqs. 35-39, Delta_1 corrected), and
+    :meth:`Compensator.moments_from_increments` gives the moments that cancel them (``gain =
+    -1`` of that method, times ``params.gain``), as the compensator node does with the
+    transducer_feedback message.  Valid only while all three pads of the anchor foot are
+    loaded (text after eq. 39); otherwise dM = 0.
     """
 
     def __init__(self, syn: Synergy, bm: BipedModel, params: CompensationParams | None = None):
-        """Precompute the 2 x 2 matrices of eq. 39 at every synergy sample."""
-        from ..synthesis.zmp import ZmpDynamics
+        """Precompute the transducer block (eq. 39 at every synergy sample) and eq. 30's A(t)."""
         self.syn, self.bm = syn, bm
         self.p = params if params is not None else CompensationParams()
         self.T = syn.period
-        zd = ZmpDynamics(bm)
-        n = len(syn.t)
-        self.coeffs = np.zeros((n, 2, 2))
-        for i in range(n):
-            side = 'lr'[int(syn.anchor[i])]
-            s = acceleration_sensitivities(zd, syn.phi[i], syn.dphi[i], side, syn.anchor_pos[i],
-                                           p=syn.zmp[i])
-            self.coeffs[i] = s.coefficients()
-        self.zmp_rel = np.asarray(syn.zmp, float) - np.asarray(syn.anchor_pos, float)
+        self.block = TransducerBlock(syn, bm)
         self.gyro = GyroCompensation(syn, self.p)      # for A(t), B and the Compensators
 
-    def increments(self, i: int, forces: np.ndarray, pads: np.ndarray, sole: np.ndarray,
-                   R: np.ndarray) -> tuple[float, float]:
-        """Return (dM_x, dM_y) [N m] about the nominal ZMP of sample ``i`` (eq. 35)."""
-        p = sole + R @ self.zmp_rel[i]
-        dx = pads[:, 0] - p[0]
-        dy = pads[:, 1] - p[1]
-        return float(dy @ forces), float(-(dx @ forces))
+    def moments(self, t_abs: float, i: int, anchor: str, forces: np.ndarray) -> np.ndarray:
+        """Return dM (8,) from the six pad forces, or zeros when a pad of the anchor unloads.
 
-    def moments(self, t_abs: float, i: int, anchor: str, forces: np.ndarray,
-                pads: np.ndarray, sole: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """Return dM (8,) from the six pad forces, or zeros when a pad of the anchor unloads."""
-        k = SIDES.index(anchor)
-        if not all_loaded(forces[3 * k:3 * k + 3], self.p.threshold):
+        ``i``: the synergy sample of the tick, ``anchor`` its anchor foot, ``t_abs`` the gait
+        time (eq. 30's A(t)).
+        """
+        values, unloaded = self.block.feedback(i, anchor, forces, self.p.threshold)
+        if unloaded:
             return np.zeros(_N8)
-        dMx, dMy = self.increments(i, forces, pads, sole, R)
-        ddpsi, ddtheta = solve_increments(dMx, dMy, self.coeffs[i])
         comp = self.gyro.comp[anchor]
-        return self.p.gain * comp.moments_from_increments(float(ddpsi), float(ddtheta),
+        return self.p.gain * comp.moments_from_increments(float(values[4]), float(values[5]),
                                                           t=t_abs, gain=-1.0)

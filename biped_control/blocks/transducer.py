@@ -77,7 +77,8 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..plant.model import COORDS, TRANSDUCERS
+from ..plant.model import BipedModel, COORDS, SIDES, TRANSDUCERS
+from ..synergy_file import Synergy
 from ..synthesis.zmp import EXTERNAL_ANGLES, STAR_COORDS, ZmpDynamics
 
 #: Rigid sagittal rotation above the supporting ankle (default set of beta_i, with psi).
@@ -311,3 +312,92 @@ def acceleration_sensitivities(zd: ZmpDynamics, coords: Sequence[float],
         dM_dcoords=D, dM_dpsi=D @ Binv[:n8, EXTERNAL_ANGLES.index(PSI_ANGLE)],
         dM_dtheta=D[:, COORDS.index('frontal')].copy(), dM_dbeta=D @ Binv[:n8, idx],
         betas=tuple(betas), d_sag=d_sag, d_front=d_front)
+
+
+#: The seven values of the transducer block per tick (the transducer_feedback message's names).
+FEEDBACK_FIELDS = ('M_x', 'M_y', 'dM_x', 'dM_y', 'ddpsi', 'ddtheta', 'all_loaded')
+
+
+def other_sole_offsets(syn: Synergy, bm: BipedModel) -> np.ndarray:
+    """Return (n, 3): the non-anchor foot's sole point N relative to the anchor's, per sample.
+
+    From the synergy's pose with the anchor flat at ``anchor_pos``
+    (:meth:`biped_control.synthesis.zmp.ZmpDynamics.place`).
+    """
+    zd = ZmpDynamics(bm)
+    out = np.zeros((len(syn.t), 3))
+    for i in range(len(syn.t)):
+        side = SIDES[int(syn.anchor[i])]
+        zd.place(syn.phi[i], anchor=side, anchor_pos=syn.anchor_pos[i])
+        other = bm.sole_site[SIDES[1 - int(syn.anchor[i])]]
+        out[i] = np.asarray(zd.data.site_xpos[other], float) - np.asarray(syn.anchor_pos[i])
+    return out
+
+
+class TransducerBlock:
+    """The pressure-transducer block of Fig. 18 along one synergy: six pad forces -> eqs. 35-39.
+
+    What a machine with only the six vertical forces (Fig. 9) can compute, at the synergy
+    sample ``i`` of the tick and its anchor foot:
+
+    * ``M_x, M_y``: eq. 35 about the nominal point p of the ZMP law (:func:`moments_from_forces`,
+      relative to the anchor's sole point N), pads at their nominal places in the foot frame:
+      A (-d1, 0), B (d2, s), C (d2, -s).  The other foot's three pads count too, placed at
+      that foot's nominal sole point of the synergy (flat, unyawed): in single support their
+      forces vanish and this is eq. 35 of the anchor foot alone; in double support the ZMP
+      law's point lies between the feet (up to 0.4 m from the anchor's N at heel strike),
+      where the anchor's forces alone would give no meaningful moment;
+    * ``dM_x, dM_y``: the increments against the nominal regime (:func:`increments`); the
+      nominal forces are those of the synergy's ground reaction, ``alpha`` of the weight on the
+      anchor and the rest on the other foot, with the resultant at p, so the nominal moments
+      about p vanish and ``dM = M`` ("in the nominal regime reduce to zero");
+    * ``dpsi'', dtheta''``: eqs. 37-39 with Delta_1 corrected (:func:`solve_increments`), the
+      2x2 coefficients precomputed at every synergy sample (:func:`acceleration_sensitivities`
+      about p);
+    * ``all_loaded``: 1.0 while the anchor's three pads carry at least ``threshold`` N (the
+      method holds only then), else 0.0.
+
+    Both the transducer_feedback node and the reference loop's
+    :class:`biped_control.blocks.compensation.TransducerCompensation` compute a tick with it.
+    """
+
+    def __init__(self, syn: Synergy, bm: BipedModel):
+        """Precompute eq. 39's coefficients, the ZMP-law point and the nominal forces."""
+        zd = ZmpDynamics(bm)
+        n = len(syn.t)
+        self.coeffs = np.zeros((n, 2, 2))
+        for i in range(n):
+            side = SIDES[int(syn.anchor[i])]
+            s = acceleration_sensitivities(zd, syn.phi[i], syn.dphi[i], side, syn.anchor_pos[i],
+                                           p=syn.zmp[i])
+            self.coeffs[i] = s.coefficients()
+        td = bm.params.transducers
+        self.geom = (float(td.d1), float(td.d2), float(td.s))
+        weight = float(np.sum(bm.analysis.body_mass)) * float(-bm.analysis.opt.gravity[2])
+        self.point = (np.asarray(syn.zmp, float) - np.asarray(syn.anchor_pos, float))[:, :2]
+        self.other_point = self.point - other_sole_offsets(syn, bm)[:, :2]
+        # nominal forces (anchor, other): alpha W and (1 - alpha) W, both resultants at p
+        self.nominal = np.array([[
+            forces_from_moments(a * weight, 0.0, 0.0, *self.geom, point=self.point[i]),
+            forces_from_moments((1.0 - a) * weight, 0.0, 0.0, *self.geom,
+                                point=self.other_point[i])]
+            for i, a in enumerate(np.asarray(syn.alpha, float))])
+
+    def feedback(self, i: int, anchor: str, forces: np.ndarray,
+                 threshold: float = LOAD_THRESHOLD) -> tuple[list, tuple]:
+        """Return (the FEEDBACK_FIELDS values, the anchor's unloaded pads) of one tick.
+
+        ``forces``: the six pad forces (TRANSDUCER_ORDER: the left foot's A, B, C, then the
+        right's); ``i``: the synergy sample of the tick; ``anchor``: its anchor foot.
+        """
+        k = SIDES.index(anchor)
+        own, other = forces[3 * k:3 * k + 3], forces[3 - 3 * k:6 - 3 * k]
+        g, p, po = self.geom, self.point[i], self.other_point[i]
+        Mx, My = (np.add(*pair) for pair in zip(
+            moments_from_forces(*own, *g, point=p), moments_from_forces(*other, *g, point=po)))
+        dMx, dMy = (np.add(*pair) for pair in zip(
+            increments(own, self.nominal[i, 0], *g, point=p),
+            increments(other, self.nominal[i, 1], *g, point=po)))
+        ddpsi, ddtheta = solve_increments(dMx, dMy, self.coeffs[i])
+        unloaded = unloaded_transducers(own, threshold)
+        return [Mx, My, dMx, dMy, ddpsi, ddtheta, 0.0 if unloaded else 1.0], unloaded

@@ -36,6 +36,7 @@ from sensor_msgs.msg import JointState
 
 from ..blocks.program import drive_servo_params
 from ..blocks.schedule import GaitSchedule
+from ..blocks.transducer import FEEDBACK_FIELDS
 from ..stamps import split_ns, valid_stamp_ns
 from .common import load_synergy, ParameterSpec, QOS_CONTROL
 
@@ -228,10 +229,7 @@ def servo_bank(node, syn):
                               p['tau_a'], p['tau_max'] or None)
 
 
-#: Order of the transducer_feedback array (its layout label).
-FEEDBACK_FIELDS = ('M_x', 'M_y', 'dM_x', 'dM_y', 'ddpsi', 'ddtheta', 'all_loaded')
-
-
+#: The transducer_feedback array's layout label (blocks.transducer.FEEDBACK_FIELDS).
 FEEDBACK_LABEL = ','.join(FEEDBACK_FIELDS)
 
 

@@ -17,26 +17,13 @@
 Each ``joint_states`` message is one control tick.  At its gait time ``t - t0`` (clamped at 0,
 as the function generators hold the first pose before the gait starts) the synergy names the
 anchor foot and the nominal point p of the ZMP law (relative to the anchor's sole point N).
-From the tick's ``foot_forces`` of that foot's three pads (F_Az, F_Bz, F_Cz):
-
-* ``M_x, M_y``: eq. 35 about p (:func:`biped_control.blocks.transducer.moments_from_forces`), pads
-  at their nominal positions in the foot frame: A (-d1, 0), B (d2, s), C (d2, -s).  The other
-  foot's three pads count too, placed at that foot's nominal sole point of the synergy (flat,
-  unyawed): in single support their forces vanish and this is eq. 35 of the anchor foot
-  alone; in double support the ZMP law's point lies between the feet (up to 0.4 m from the
-  anchor's N at heel strike), where the anchor's forces alone would give no meaningful
-  moment.  This is what :class:`biped_control.blocks.compensation.TransducerCompensation` does with
-  the measured pad positions (the topic contract carries only the six forces);
-* ``dM_x, dM_y``: the increments against the nominal regime
-  (:func:`biped_control.blocks.transducer.increments`); the nominal forces are those of the
-  synergy's ground reaction, ``alpha`` of the weight on the anchor and the rest on the other
-  foot, with the resultant at p, so the nominal moments about p vanish and ``dM = M``
-  ("in the nominal regime reduce to zero");
-* ``dpsi'', dtheta''``: eqs. 37-39 with Delta_1 corrected
-  (:func:`biped_control.blocks.transducer.solve_increments`) and the 2x2 coefficients precomputed
-  along the synergy by :class:`TransducerCompensation` (about the ZMP law);
-* whether all three pads of the anchor carry at least ``threshold`` N (the method holds only
-  then; an unloaded pad is reported in the diagnostics, e.g. "B unloaded").
+From the tick's ``foot_forces`` (the three pads F_Az, F_Bz, F_Cz of each foot) the core
+:class:`biped_control.blocks.transducer.TransducerBlock` computes eq. 35's moments about p and
+their increments against the nominal regime, eqs. 37-39's ``dpsi'', dtheta''`` (Delta_1
+corrected) and whether all three pads of the anchor carry at least ``threshold`` N (the method
+holds only then; an unloaded pad is reported in the diagnostics, e.g. "B unloaded"); the
+reference loop's :class:`biped_control.blocks.compensation.TransducerCompensation` computes
+its ticks with the same block.
 
 Topics: subscribes ``foot_forces`` (sensor_msgs/JointState as a stamped, named vector:
 name = [l_A, l_B, l_C, r_A, r_B, r_C], effort = the forces in N; with ``sync`` those of the
@@ -54,13 +41,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from sensor_msgs.msg import JointState
 
-from ..blocks.compensation import CompensationParams, TransducerCompensation
 from ..blocks.program import FunctionGenerators
-from ..plant.model import BipedModel, SIDES
-from ..synergy_file import Synergy
-from ..synthesis.zmp import ZmpDynamics
-from ..blocks.transducer import (forces_from_moments, increments, LOAD_THRESHOLD,
-                                 moments_from_forces, solve_increments, unloaded_transducers)
+from ..blocks.transducer import LOAD_THRESHOLD, TransducerBlock
+from ..plant.model import BipedModel
 from .common import (BipedNode, check_foot_forces, check_joint_states, count_sequence,
                      load_synergy, ParameterSpec, QOS_CONTROL, run_node, stamp_ns,
                      stamp_seconds, TickJoin, TickSequence)
@@ -78,42 +61,6 @@ PARAMS = (
     ParameterSpec('sync', False, 'compute a tick only with the foot_forces stamped with it '
                   '(lock-step); false: with the newest', read_only=True),
 )
-
-
-def other_sole_offsets(syn: Synergy, bm: BipedModel) -> np.ndarray:
-    """Return (n, 3): the non-anchor foot's sole point N relative to the anchor's, per sample.
-
-    From the synergy's pose with the anchor flat at ``anchor_pos``
-    (:meth:`biped_control.synthesis.zmp.ZmpDynamics.place`).
-    """
-    zd = ZmpDynamics(bm)
-    out = np.zeros((len(syn.t), 3))
-    for i in range(len(syn.t)):
-        side = SIDES[int(syn.anchor[i])]
-        zd.place(syn.phi[i], anchor=side, anchor_pos=syn.anchor_pos[i])
-        other = bm.sole_site[SIDES[1 - int(syn.anchor[i])]]
-        out[i] = np.asarray(zd.data.site_xpos[other], float) - np.asarray(syn.anchor_pos[i])
-    return out
-
-
-class NominalRegime:
-    """The transducer block's nominal values along one synergy (eqs. 35-39)."""
-
-    def __init__(self, syn: Synergy, bm: BipedModel):
-        """Precompute the ZMP-law point, the nominal forces and eq. 39's coefficients."""
-        self.fg = FunctionGenerators(syn, 0.0)
-        self.tc = TransducerCompensation(syn, bm, CompensationParams())
-        td = bm.params.transducers
-        self.geom = (float(td.d1), float(td.d2), float(td.s))
-        weight = float(np.sum(bm.analysis.body_mass)) * float(-bm.analysis.opt.gravity[2])
-        self.point = np.asarray(self.tc.zmp_rel, float)[:, :2]
-        self.other_point = self.point - other_sole_offsets(syn, bm)[:, :2]
-        # nominal forces (anchor, other): alpha W and (1 - alpha) W, both resultants at p
-        self.nominal = np.array([[
-            forces_from_moments(a * weight, 0.0, 0.0, *self.geom, point=self.point[i]),
-            forces_from_moments((1.0 - a) * weight, 0.0, 0.0, *self.geom,
-                                point=self.other_point[i])]
-            for i, a in enumerate(np.asarray(syn.alpha, float))])
 
 
 class TransducerFeedback(BipedNode):
@@ -136,7 +83,7 @@ class TransducerFeedback(BipedNode):
         for syn in [self.synergy] + self.library:      # eq. 39 comes from the model
             syn.check_biped(self.bm.params, "the transducer block's model")
         self.switch_time = None
-        self.regimes = {id(self.synergy): NominalRegime(self.synergy, self.bm)}
+        self.regimes = {id(self.synergy): self._regime(self.synergy)}
         self.forces = None
         self.join = TickJoin(self, ('forces',), 'conflicting_forces')     # sync
         self.ticks = 0
@@ -154,12 +101,16 @@ class TransducerFeedback(BipedNode):
                                  QOS_CONTROL)
         self.create_timer(1.0, self._diagnostics)
 
+    def _regime(self, syn) -> tuple:
+        """Return (FunctionGenerators, TransducerBlock) of one synergy."""
+        return FunctionGenerators(syn, 0.0), TransducerBlock(syn, self.bm)
+
     def regime(self, t: float) -> tuple:
-        """Return (NominalRegime, gait time) at clock time ``t``."""
+        """Return (FunctionGenerators, TransducerBlock, gait time) at clock time ``t``."""
         syn, tg = dominant(self.schedule, t)
         if id(syn) not in self.regimes:
-            self.regimes[id(syn)] = NominalRegime(syn, self.bm)
-        return self.regimes[id(syn)], tg
+            self.regimes[id(syn)] = self._regime(syn)
+        return (*self.regimes[id(syn)], tg)
 
     def on_forces(self, msg: JointState) -> None:
         """Keep the newest six pad forces (TRANSDUCER_ORDER, in effort); synced, by tick."""
@@ -181,20 +132,11 @@ class TransducerFeedback(BipedNode):
 
     def compute(self, t: float, forces: np.ndarray) -> tuple[str, list]:
         """Return (anchor, the seven FEEDBACK_FIELDS values) at clock time ``t``."""
-        r, tg = self.regime(t)
-        i = r.fg.sample(tg)
-        anchor = r.fg.anchor(tg)
-        k = SIDES.index(anchor)
-        own, other = forces[3 * k:3 * k + 3], forces[3 - 3 * k:6 - 3 * k]
-        Mx, My = (np.add(*pair) for pair in zip(
-            moments_from_forces(*own, *r.geom, point=r.point[i]),
-            moments_from_forces(*other, *r.geom, point=r.other_point[i])))
-        dMx, dMy = (np.add(*pair) for pair in zip(
-            increments(own, r.nominal[i, 0], *r.geom, point=r.point[i]),
-            increments(other, r.nominal[i, 1], *r.geom, point=r.other_point[i])))
-        ddpsi, ddtheta = solve_increments(dMx, dMy, r.tc.coeffs[i])
-        self.unloaded = unloaded_transducers(own, self.p['threshold'])
-        return anchor, [Mx, My, dMx, dMy, ddpsi, ddtheta, 0.0 if self.unloaded else 1.0]
+        fg, block, tg = self.regime(t)
+        anchor = fg.anchor(tg)
+        values, self.unloaded = block.feedback(fg.sample(tg), anchor, forces,
+                                               self.p['threshold'])
+        return anchor, values
 
     def on_state(self, msg: JointState) -> None:
         """One control tick: publish the transducer feedback for the newest forces."""

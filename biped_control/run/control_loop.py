@@ -28,7 +28,8 @@ Blocks of Fig. 18 and their code
     * the compensating block (optional): :class:`blocks.compensation.GyroCompensation`
       (eqs. 19-30 with the gyroscope and the joint transducers) or
       :class:`biped_control.blocks.compensation.TransducerCompensation` (eqs. 35-39 with the pad
-      forces, then eq. 30).
+      forces, by the transducer_feedback node's :class:`blocks.transducer.TransducerBlock`,
+      then eq. 30).
 
 Timing
     One control tick every ``control_dt`` (default 2 ms, a multiple of the plant's 1 ms step).
@@ -225,13 +226,12 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         now = _read_sensors(plant)
         if n_delay == 0:
             past.append(now)
-        q, dq, forces, gyro, quat, pads, soles = past[0]    # sensor_delay old
+        q, dq, forces, gyro, quat, _, _ = past[0]          # sensor_delay old
         ref, dref = fg(t), fg(t, 1)
         anchor = fg.anchor(t)
         ka = SIDES.index(anchor)
         t_abs = t0 + t
         i = fg.sample(t)
-        sole, R = soles[anchor]
         xi, _ = gyro_c.tipping(anchor, q, dq, gyro, quat)
         path = compensation
         if compensation == 'auto':
@@ -239,7 +239,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         if path == 'gyro':
             dM = gyro_c.moments(t_abs, anchor, q, dq, gyro, quat, fg, t)
         elif path == 'transducer':
-            dM = trans_c.moments(t_abs, i, anchor, forces, pads, sole, R)
+            dM = trans_c.moments(t_abs, i, anchor, forces)
             if not np.any(dM):
                 path = 'none'
         else:
