@@ -213,44 +213,67 @@ def test_graph_file_and_plan():
 
 
 # ---------------------------------------------------------------------------- the node
-def test_node_publishes_the_margin_and_warns(rclpy_context, level, spin_until):
-    """Nominal: margin 1, diagnostics OK; tipped: the core's margin, WARN, then ERROR."""
-    path, syn, models = level
-    node = _monitor(rclpy_context, path)
-    probe = Node('probe', context=rclpy_context)
-    pub = {k: probe.create_publisher(ty, k, QOS_CONTROL)
-           for k, ty in (('imu', Imu), ('foot_forces', JointState), ('joint_states', JointState))}
-    got, diags = [], []
-    probe.create_subscription(Vector3Stamped, 'stability_margin', got.append, QOS_CONTROL)
-    probe.create_subscription(DiagnosticArray, '/diagnostics', diags.append, QOS_CONTROL)
-    ex = _graph(rclpy_context, node, probe)
-    node.report_timer.cancel()                 # the test calls report() itself
-    assert spin_until(ex, lambda: all(p.get_subscription_count() for p in pub.values())
-                      and probe.count_publishers('stability_margin'))
-    t0 = _mid_single_support(syn)
+class _Bench:
+    """A monitor and a probe publishing one tick at a time (the sensors first, then the state)."""
 
-    def tick(k, t, **tip):
-        js, imu = _state(syn, t, **tip)
-        pub['imu'].publish(imu)
-        pub['foot_forces'].publish(_forces(t))
+    def __init__(self, ctx, path, syn, spin_until, **params):
+        self.node = _monitor(ctx, path, **params)
+        self.probe = Node('probe', context=ctx)
+        self.pub = {k: self.probe.create_publisher(ty, k, QOS_CONTROL) for k, ty in (
+            ('imu', Imu), ('foot_forces', JointState), ('joint_states', JointState))}
+        self.got, self.diags = [], []
+        self.probe.create_subscription(Vector3Stamped, 'stability_margin', self.got.append,
+                                       QOS_CONTROL)
+        self.probe.create_subscription(DiagnosticArray, '/diagnostics', self.diags.append,
+                                       QOS_CONTROL)
+        self.ex = _graph(ctx, self.node, self.probe)
+        self.node.report_timer.cancel()        # the test calls report() itself
+        self.syn, self.spin = syn, spin_until
+        assert spin_until(self.ex, lambda: all(p.get_subscription_count()
+                                               for p in self.pub.values())
+                          and self.probe.count_publishers('stability_margin'))
+
+    def tick(self, t, **tip):
+        """Publish the tick at t (the anchor tipped by ``tip``); return its margins."""
+        node, k = self.node, len(self.got) + 1
+        js, imu = _state(self.syn, t, **tip)
+        self.pub['imu'].publish(imu)
+        self.pub['foot_forces'].publish(_forces(t))
         w = imu.angular_velocity
-        assert spin_until(ex, lambda: node.forces is not None and node.imu is not None
-                          and np.array_equal(node.imu[0], [w.x, w.y, w.z])
-                          and abs(node.imu[1][0] - imu.orientation.w) < 1e-12)
-        pub['joint_states'].publish(js)
-        assert spin_until(ex, lambda: len(got) == k)
-        m = got[-1]
+        assert self.spin(self.ex, lambda: node.forces is not None and node.imu is not None
+                         and np.array_equal(node.imu[0], [w.x, w.y, w.z])
+                         and abs(node.imu[1][0] - imu.orientation.w) < 1e-12)
+        self.pub['joint_states'].publish(js)
+        assert self.spin(self.ex, lambda: len(self.got) == k)
+        m = self.got[-1]
         assert m.header.stamp == js.header.stamp and m.header.frame_id == 'l_foot'
         return np.array([m.vector.x, m.vector.y, m.vector.z])
 
-    def status():
-        n = len(diags)
-        node.report()
-        assert spin_until(ex, lambda: len(diags) > n)
-        st = diags[-1].status[0]
+    def status(self):
+        """Return (status, values) of a report."""
+        n = len(self.diags)
+        self.node.report()
+        assert self.spin(self.ex, lambda: len(self.diags) > n)
+        st = self.diags[-1].status[0]
         return st, {kv.key: kv.value for kv in st.values}
 
-    v = tick(1, t0)
+    def close(self):
+        for n in (self.node, self.probe):
+            n.destroy_node()
+
+
+def test_node_publishes_the_margin_and_warns(rclpy_context, level, spin_until):
+    """Nominal: margin 1, diagnostics OK; tipped: the core's margin, WARN, then ERROR.
+
+    With ``persistence`` 0 every tick counts (the persistence: the next test).
+    """
+    path, syn, models = level
+    b = _Bench(rclpy_context, path, syn, spin_until, persistence=0.0)
+    node, pub, ex, got = b.node, b.pub, b.ex, b.got
+    tick, status = b.tick, b.status
+    t0 = _mid_single_support(syn)
+
+    v = tick(t0)
     np.testing.assert_allclose(v, 1.0, atol=1e-4)
     st, vals = status()
     assert st.level == DiagnosticStatus.OK and st.message == 'ok', st.message
@@ -258,7 +281,7 @@ def test_node_publishes_the_margin_and_warns(rclpy_context, level, spin_until):
     # tipped outwards (xi > 0 frontal: the left foot rolls about -x) to 45 % of xi*
     i = FunctionGenerators(syn).sample(t0 + 0.002)
     xs = models['frontal'].critical_angle[i, 0]
-    v = tick(2, t0 + 0.002, roll=-0.45 * xs)
+    v = tick(t0 + 0.002, roll=-0.45 * xs)
     want = _expected(models, syn, t0 + 0.002, 0.45 * xs, 0.0)
     np.testing.assert_allclose(v[:2], want, rtol=1e-4, atol=1e-4)
     assert 0.0 < v[0] < 0.5 and v[2] == v[0] and v[1] > 0.999
@@ -268,7 +291,7 @@ def test_node_publishes_the_margin_and_warns(rclpy_context, level, spin_until):
     assert abs(float(vals['xi_frontal']) - 0.45 * xs) < 1e-6
     # a rate beyond the critical one at xi = 0 (eq. 74): outside the region
     rate = 1.5 * models['frontal'].critical_rate[i, 1]
-    v = tick(3, t0 + 0.004, roll_rate=rate)
+    v = tick(t0 + 0.004, roll_rate=rate)
     want = _expected(models, syn, t0 + 0.004, 0.0, -rate)
     np.testing.assert_allclose(v[:2], want, rtol=1e-4, atol=1e-4)
     assert v[0] < 0.0
@@ -293,8 +316,32 @@ def test_node_publishes_the_margin_and_warns(rclpy_context, level, spin_until):
     assert st.level == DiagnosticStatus.WARN and 'rejected' in st.message
     assert not node.set_parameters([Parameter('coefficient', value=1.0)])[0].successful
     assert node.set_parameters([Parameter('coefficient', value=0.2)])[0].successful
-    for n in (node, probe):
-        n.destroy_node()
+    b.close()
+
+
+def test_a_warning_needs_the_margin_to_stay_low(rclpy_context, level, spin_until):
+    """A dip shorter than ``persistence`` is counted and reported OK; a longer one warns."""
+    path, syn, models = level
+    b = _Bench(rclpy_context, path, syn, spin_until, persistence=0.005)
+    t0 = _mid_single_support(syn)
+    xs = models['frontal'].critical_angle[FunctionGenerators(syn).sample(t0), 0]
+    assert b.tick(t0)[2] > 0.999
+    for k in (1, 2):                            # 2 ms below the coefficient: a dip
+        assert 0.0 < b.tick(t0 + 0.002 * k, roll=-0.45 * xs)[2] < 0.5
+    assert b.tick(t0 + 0.006)[2] > 0.99
+    st, vals = b.status()
+    assert st.level == DiagnosticStatus.OK, st.message
+    assert int(vals['below_coefficient']) == 2 and int(vals['warn_episodes']) == 0
+    for k in range(4, 8):                       # 0.008 .. 0.014: 6 ms below it
+        b.tick(t0 + 0.002 * k, roll=-0.45 * xs)
+    st, vals = b.status()
+    assert st.level == DiagnosticStatus.WARN and 'for 0.005 s or more from t = ' in st.message
+    assert int(vals['below_coefficient']) == 6 and int(vals['warn_episodes']) == 1
+    assert int(vals['error_episodes']) == 0
+    b.tick(t0 + 0.016, roll=-0.45 * xs)         # still low: the episode goes on, not a new one
+    st, vals = b.status()
+    assert st.level == DiagnosticStatus.WARN and int(vals['warn_episodes']) == 1
+    b.close()
 
 
 def test_lock_step_takes_the_inputs_of_its_tick(rclpy_context, level, spin_until):

@@ -31,11 +31,16 @@ apply the plane's margin is 1: in double support, and where the program puts the
 foot rolls on its toes).  The ``foot_forces`` of the anchor name its unloaded pads (a foot
 on an edge is tipping): in the diagnostics.
 
-Diagnostics (every second): WARN when the smallest margin of the ticks since the last report
-fell below ``coefficient`` (the dashed line of the text's Fig. 14, Fig. 13 by caption: "the
-compensation system should be engaged earlier"), ERROR when below 0 (outside the
-region), with the margins, xi, xi' and the anchor of the newest tick, the smallest margin of
-the period and its plane, and the counts of ticks below the coefficient and outside.
+Diagnostics (every second): WARN when, since the last report, the margin stayed below
+``coefficient`` (the dashed line of the text's Fig. 14, Fig. 13 by caption: "the
+compensation system should be engaged earlier") for at least ``persistence`` seconds of
+consecutive ticks, ERROR when it stayed below 0 (outside the region) that long; with the
+margins, xi, xi' and the anchor of the newest tick, the smallest margin of the period and its
+plane, the counts of ticks below the coefficient and outside, and of the episodes that lasted.
+The persistence keeps the level for what lasts: the nominal level gait dips below 0 for at
+most 22 ms and below 0.3 for at most 42 ms after each landing (the foot still rocks on a small
+barrier), a 30 N forward push that ends in a fall stays outside for 64 ms and more about
+0.3 s before it (docs/benchmarks.md).
 A reading that is not finite is not published (``nonfinite_margin``); a tick without an IMU
 reading is not computed (``imu_missing``).
 
@@ -80,6 +85,8 @@ PARAMS = (
     ParameterSpec('coefficient', COEFFICIENT, 'the margin coefficient of Fig. 14 (the dashed '
                   'line; Fig. 13 by caption): WARN below it, ERROR below 0, in (0, 1)',
                   lo=0.0, hi=1.0),
+    ParameterSpec('persistence', 0.05, 's of consecutive ticks the margin must stay below the '
+                  'coefficient (below 0) for a WARN (an ERROR); 0: any tick', lo=0.0, hi=10.0),
     ParameterSpec('edges', 'pads', 'foot edges of Fig. 12: the transducer pads (the only '
                   'contacts) or the foot outline', choices=EDGE_SOURCES, read_only=True),
     ParameterSpec('field', 'inertial', "frozen model of Fig. 12: with the gait's inertial "
@@ -134,10 +141,12 @@ class StabilityMonitor(BipedNode):
         self.newest_ns = None      # the newest tick (gait commands stamped before it: late)
         self.last = None           # (clock time, MarginReading) of the newest tick
         self.window = None         # (smallest margin, plane, clock time) since the last report
+        self.runs = {}             # 'warn'/'error' -> [start, smallest, plane, counted] or None
+        self.alarm = None          # (level, smallest margin, plane, start) of a run that lasted
         self.counters.update(imu_missing=0, forces_missing=0, late_states=0, early_states=0,
                              repeated_ticks=0, resyncs=0, conflicting_inputs=0,
                              dropped_future=0, nonfinite_margin=0, below_coefficient=0,
-                             outside=0, unloaded_ticks=0)
+                             outside=0, unloaded_ticks=0, warn_episodes=0, error_episodes=0)
         self.pub = self.create_publisher(Vector3Stamped, 'stability_margin', QOS_CONTROL)
         self.create_subscription(Imu, 'imu', self.on_imu, QOS_CONTROL)
         self.create_subscription(JointState, 'foot_forces', self.on_forces, QOS_CONTROL)
@@ -224,13 +233,35 @@ class StabilityMonitor(BipedNode):
             self.counters['outside'] += 1
         if r.unloaded and r.applies.any():
             self.counters['unloaded_ticks'] += 1
+        plane = PLANES[int(np.argmin(r.margin))]
         if self.window is None or z < self.window[0]:
-            self.window = (z, PLANES[int(np.argmin(r.margin))], t)
+            self.window = (z, plane, t)
+        self._episodes(t, z, plane)
         out = Vector3Stamped()
         out.header.stamp = stamp
         out.header.frame_id = f'{r.anchor}_foot'
         out.vector.x, out.vector.y, out.vector.z = float(r.margin[0]), float(r.margin[1]), z
         self.pub.publish(out)
+
+    def _episodes(self, t: float, z: float, plane: str) -> None:
+        """Track the runs below each limit; one that lasts ``persistence`` raises the level."""
+        for limit, level, key in ((self.p['coefficient'], DiagnosticStatus.WARN, 'warn'),
+                                  (0.0, DiagnosticStatus.ERROR, 'error')):
+            run = self.runs.get(key)
+            if z >= limit:
+                self.runs[key] = None
+                continue
+            if run is None:
+                run = self.runs[key] = [t, z, plane, False]
+            elif z < run[1]:
+                run[1], run[2] = z, plane
+            if t - run[0] >= self.p['persistence'] - 1e-9:
+                if not run[3]:
+                    run[3] = True
+                    self.counters[f'{key}_episodes'] += 1
+                if self.alarm is None or level > self.alarm[0] or \
+                        (level == self.alarm[0] and run[1] < self.alarm[1]):
+                    self.alarm = (level, run[1], run[2], run[0])
 
     # ------------------------------------------------------------------ diagnostics
     def report(self) -> None:
@@ -252,14 +283,16 @@ class StabilityMonitor(BipedNode):
             z, plane, t = self.window
             values.update(min_margin=f'{z:.6g}', min_margin_plane=plane,
                           min_margin_t=f'{t:.6g}')
-            if z < 0.0:
-                level = DiagnosticStatus.ERROR
-                message = f'outside the stable region: margin {z:.3g} ({plane}) at t = {t:.3f} s'
-            elif z < self.p['coefficient']:
-                level = DiagnosticStatus.WARN
-                message = (f"margin {z:.3g} below the coefficient {self.p['coefficient']:g} "
-                           f'({plane}) at t = {t:.3f} s')
             self.window = None
+        if self.alarm is not None:
+            level, z, plane, t = self.alarm
+            lasted = f"for {self.p['persistence']:g} s or more from t = {t:.3f} s"
+            if level == DiagnosticStatus.ERROR:
+                message = f'outside the stable region: margin {z:.3g} ({plane}) {lasted}'
+            else:
+                message = (f"margin {z:.3g} below the coefficient {self.p['coefficient']:g} "
+                           f'({plane}) {lasted}')
+            self.alarm = None
         self.publish_diagnostics(level, message, values)
 
 
