@@ -37,10 +37,11 @@ compensation system should be engaged earlier") for at least ``persistence`` sec
 consecutive ticks, ERROR when it stayed below 0 (outside the region) that long; with the
 margins, xi, xi' and the anchor of the newest tick, the smallest margin of the period and its
 plane, the counts of ticks below the coefficient and outside, and of the episodes that lasted.
-The persistence keeps the level for what lasts: the nominal level gait dips below 0 for at
-most 22 ms and below 0.3 for at most 42 ms after each landing (the foot still rocks on a small
-barrier), a 30 N forward push that ends in a fall stays outside for 64 ms and more about
-0.3 s before it (docs/benchmarks.md).
+The persistence keeps the level for what lasts: over 30 s the nominal level gait dips below 0
+for at most 24 ms and below the default coefficient 0.5 for at most 44 ms after each landing
+(the foot still rocks on a small barrier), while a 30 N forward push that ends in a fall stays
+below 0.5 for 312 ms from 2.56 s and outside for 62 ms from 2.67 s, about 0.3 s before the fall
+(docs/benchmarks.md).
 A reading that is not finite is not published (``nonfinite_margin``); a tick without an IMU
 reading is not computed (``imu_missing``).
 
@@ -85,7 +86,7 @@ PARAMS = (
     ParameterSpec('coefficient', COEFFICIENT, 'the margin coefficient of Fig. 14 (the dashed '
                   'line; Fig. 13 by caption): WARN below it, ERROR below 0, in (0, 1)',
                   lo=0.0, hi=1.0),
-    ParameterSpec('persistence', 0.05, 's of consecutive ticks the margin must stay below the '
+    ParameterSpec('persistence', 0.06, 's of consecutive ticks the margin must stay below the '
                   'coefficient (below 0) for a WARN (an ERROR); 0: any tick', lo=0.0, hi=10.0),
     ParameterSpec('edges', 'pads', 'foot edges of Fig. 12: the transducer pads (the only '
                   'contacts) or the foot outline', choices=EDGE_SOURCES, read_only=True),
