@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Benchmark: is the missing delay margin a matter of servo tuning? (issue 8, diagnosis)
+"""Benchmark: is the missing delay margin a matter of servo tuning? A diagnosis for issue 8.
 
 The reference loop (biped_control.run.control_loop.run, lock-step, no compensation, the
 shipped level gait) over a grid of servo designs: the pressure lag tau_a, the damping ratio
