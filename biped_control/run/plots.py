@@ -357,3 +357,37 @@ def margin_along_synergy(mas, path: Path, title: str = '') -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def analytic_synergy(u: np.ndarray, beta: np.ndarray, fits: dict, path: Path,
+                     title: str = '') -> None:
+    """Plot Fig. 11: the external synergy over a half step with its eq. 58 forms.
+
+    ``u``: half-step times (0 at the anchor's heel strike, 1 at the next), ``beta`` the
+    external angles (synthesis.zmp.EXTERNAL_ANGLES), ``fits`` {angle: analytic_synergy.Fit}.
+    The upper part (beta_4 = theta, beta_5 = psi) on top, the legs below.
+    """
+    from ..synthesis.zmp import EXTERNAL_ANGLES
+    upper = [a for a, f in fits.items() if f.form in ('beta4', 'beta5')]
+    lower = [a for a in fits if a not in upper]
+    fig, ax = plt.subplots(2, 1, figsize=(9, 8), sharex=True)
+    for a_, names in ((ax[0], upper), (ax[1], lower)):
+        for k, name in enumerate(names):
+            f = fits[name]
+            c = f'C{k}'
+            a_.plot(u, np.degrees(beta[:, EXTERNAL_ANGLES.index(name)]), '-', color=c, lw=1.6,
+                    label=f'{name} ({f.form}, RMS {math.degrees(f.rms):.2f} deg)')
+            a_.plot(u, np.degrees(f(u)), '--', color=c, lw=1.0)
+        a_.set_ylabel('angle [deg]')
+        a_.grid(alpha=0.3)
+        a_.legend(fontsize=7)
+    ax[0].set_title('upper part: beta_4 = theta, beta_5 = psi (solid: synergy, dashed: eq. 58)',
+                    fontsize=9)
+    ax[1].set_title('lower part: the best of beta_1, beta_2, beta_3 for each leg angle',
+                    fontsize=9)
+    ax[1].set_xlabel('u = t / (T/2) (0: heel strike of the anchor foot)')
+    fig.suptitle(f'Analytic presentation of the external synergy (Fig. 11, eq. 58)\n{title}',
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

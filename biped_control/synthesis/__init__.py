@@ -16,7 +16,9 @@
 
 The kinematic algorithm of the legs from human data or footprint paths (gait, biometric), the
 ZMP equations of the MuJoCo model (zmp), the dynamic algorithm that makes the compensating trunk
-motion repeat (synergy: eqs. 1-18, Fig. 7), and the command that writes the synergy files, the
-figures and the (S, T) map (synthesize).  Its output is the synergy file (biped_control.
-synergy_file) that every block of Fig. 18 loads.
+motion repeat (synergy: eqs. 1-18, Fig. 7), the stability margin (stability: eqs. 68-84), the
+new ideal synergy for large deviations (replanning: eqs. 40-67; analytic_synergy: eq. 58, Fig.
+11), and the command that writes the synergy files, the figures and the (S, T) map
+(synthesize).  Its output is the synergy file (biped_control.synergy_file) that every block of
+Fig. 18 loads.
 """
