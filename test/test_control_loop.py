@@ -14,6 +14,8 @@
 
 """The single-process loop of Fig. 18 (biped_control.run.control_loop) on the level gait."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -206,3 +208,25 @@ def test_the_load_estimate_carries_a_lighter_plant(syn):
     on = cl.run(syn, 10.0, plant_mass_scale=0.95, load_estimate=1.0)
     assert off['fallen'] and not on['fallen']
     assert abs(on['load_scale'][-1] - 0.95) < 0.03
+
+
+def test_engage_margin_gates_the_compensating_block(syn):
+    """engage_margin: the block acts only while the margin of eqs. 72-74 is below it.
+
+    Above every margin the run is the always-engaged one, below every margin the uncompensated
+    one, tick for tick; in between the block acts on some ticks and not on others, and the
+    record holds the margin the stability_monitor node would publish.
+    """
+    T = 0.6
+    always = cl.run(syn, T, compensation='transducer')
+    never = cl.run(syn, T, compensation='none')
+    hi = cl.run(syn, T, compensation='transducer', engage_margin=math.inf)
+    lo = cl.run(syn, T, compensation='transducer', engage_margin=-math.inf)
+    np.testing.assert_array_equal(hi['q'], always['q'])
+    np.testing.assert_array_equal(lo['q'], never['q'])
+    assert np.all(np.isnan(always['margin'])) and np.all(np.isfinite(hi['margin']))
+    assert np.all(hi['margin'] <= 1.0 + 1e-12)
+    mid = cl.run(syn, T, compensation='transducer', engage_margin=0.9)
+    acted = np.any(mid['dM'] != 0.0, axis=1)
+    low = mid['margin'] < 0.9
+    assert acted.any() and not acted[~low].any()

@@ -121,7 +121,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         stop_on_fall: bool = True, rigid_parallelogram: bool = True,
         torque0: str = 'loads', sensor_delay: float = 0.0,
         plant_mass_scale: float = 1.0, load_estimate: float = 0.0,
-        program_knots: float = 0.0) -> dict:
+        program_knots: float = 0.0, engage_margin: float | None = None) -> dict:
     """Run the loop of Fig. 18 for ``duration`` seconds of simulated time; return the record.
 
     ``feedforward`` switches the signal generator (``K_j = 0`` when off, at the same gains).
@@ -146,7 +146,12 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     momentum is periodic), so its ratio to the model's weight, low-passed with this time
     constant, scales every F_Lj of K_j.  Every inverse-dynamics load scales with a uniform
     mass error, so this corrects one exactly once the estimate has settled (``load_scale`` in
-    the record).
+    the record).  ``engage_margin`` (None: always engaged) engages the compensating block only
+    while the stability margin of the measured state (blocks.margin.MarginMonitor, eqs. 72-74,
+    the stability_monitor node's) is below this coefficient, as the paper has it after eq. 74:
+    inside the region of Fig. 14 "the perturbations ... will be automatically compensated",
+    and the compensation "should be engaged earlier" than its boundary, at the dashed line;
+    ``margin`` (N,) in the record.
 
     Returns a dict of arrays over the ticks: ``t`` (N,), ``q``, ``dq``, ``q_ref``, ``torques``,
     ``dM`` (N, 8), ``zmp`` (measured CoP, N x 3, NaN without support), ``zmp_ref`` (the law
@@ -199,6 +204,10 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     trans_c = TransducerCompensation(syn, bm, comp_params) \
         if compensation in ('transducer', 'auto') else None
     threshold = gyro_c.p.threshold
+    monitor = None
+    if engage_margin is not None:
+        from ..blocks.margin import MarginMonitor
+        monitor = MarginMonitor(syn, bm)
     weight = bm.total_mass * -float(bm.model.opt.gravity[2])
     scale = 1.0
     a_le = 1.0 - math.exp(-control_dt / load_estimate) if load_estimate > 0.0 else 0.0
@@ -212,6 +221,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     rec['anchor'] = np.zeros(N, dtype=int)
     rec['path'] = np.zeros(N, dtype=int)
     rec['load_scale'] = np.ones(N)
+    rec['margin'] = np.full(N, np.nan)
     t_fall = math.nan
     n_done = N
     # sensor readings at every physics step of the last n_delay steps (oldest first)
@@ -234,7 +244,12 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         i = fg.sample(t)
         xi, _ = gyro_c.tipping(anchor, q, dq, gyro, quat)
         path = compensation
-        if compensation == 'auto':
+        if monitor is not None:
+            mu = monitor.reading(t_abs, q, dq, gyro, quat, forces, threshold).smallest
+            rec['margin'][k] = mu
+            if mu >= engage_margin:
+                path = 'none'               # inside the region: the block stays disengaged
+        if path == 'auto':
             path = 'transducer' if all_loaded(forces[3 * ka:3 * ka + 3], threshold) else 'gyro'
         if path == 'gyro':
             dM = gyro_c.moments(t_abs, anchor, q, dq, gyro, quat, fg, t)
