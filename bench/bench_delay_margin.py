@@ -18,7 +18,8 @@ The reference loop (biped_control.run.control_loop.run, lock-step, no compensati
 shipped level gait) over a grid of servo designs: the pressure lag tau_a, the damping ratio
 zeta and the leg/trunk bandwidth of make_servo_params, each with sensor_delay 0, 2 and 5 ms;
 then the first 0.2 s of the shipped design with 2 ms, tick by tick (joint errors, ankle
-torques, pad forces), to show where the walk is lost.  Writes docs/bench/delay_margin.md (or
+torques, pad forces), and the same delay from six phases of the step, to show where the walk
+is lost.  Writes docs/bench/delay_margin.md (or
 --out).  Usage:
 
     python bench/bench_delay_margin.py [--synergy out/synergy/level/synergy.npz] [--seconds 3]
@@ -86,6 +87,16 @@ def main() -> None:
         lines.append(f'| {out["t"][k]:.2f} | {e[k, 0]:.1f} | {e[k, 3]:.1f} | '
                      f'{tq[k, 0]:.0f}, {tq[k, 3]:.0f} | '
                      + ', '.join(f'{x:.0f}' for x in F[k]) + ' |')
+    T = syn.period
+    lines += ['', 'The shipped design with 2 ms from other phases of the step (`t0`): the '
+              'first tick without any pad force and the fall, in s after the start:', '',
+              '| t0 / T | first tick without ground force | fall |', '|---|---|---|']
+    for u0 in (0.0, 0.2, 0.3, 0.4, 0.6, 0.8):
+        r = control_loop.run(syn, 3.0, control_dt=0.002, sensor_delay=0.002, t0=u0 * T)
+        none = np.flatnonzero(np.asarray(r['forces']).sum(axis=1) < 1.0)
+        first = f'{r["t"][none[0]]:.3f}' if len(none) else '-'
+        fall = f'{r["t_fall"]:.3f}' if r['fallen'] else 'upright'
+        lines.append(f'| {u0:g} | {first} | {fall} |')
     Path(a.out).write_text('\n'.join(lines) + '\n')
     print('\n'.join(lines[-12:]))
 
