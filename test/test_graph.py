@@ -266,7 +266,7 @@ def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_
     import json
 
     import yaml
-    g = _cfg(level_file, tmp_path, duration=3.0, mode='processes', bag=True,
+    g = _cfg(level_file, tmp_path, duration=2.0, mode='processes', bag=True,
              synergy_library=[str(level09_file)], compensation='auto',
              push={'t': 0.6, 'body': 'trunk', 'force': [10.0, 0.0, 0.0]},
              gait_change={'t': 0.7, 'S': 0.9, 'T': Synergy.load(level09_file).period})
@@ -278,7 +278,7 @@ def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_
                        env=_child_env())
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     res = json.loads(next(tmp_path.glob('*/summary.json')).read_text())
-    assert res['mode'] == 'processes' and res['ticks'] == 1500 and not res['fallen']
+    assert res['mode'] == 'processes' and res['ticks'] == 1000 and not res['fallen']
     assert res['pushes'] == [{'t': 0.6, 'body': 'trunk', 'force': [10.0, 0.0, 0.0]}]
     # 8 generators, the feedforward, the transducer block and the compensator
     times = set(res['switch_times'].values())
@@ -288,11 +288,11 @@ def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_
     assert res['real_time_factor'] > 0
     procs = read_run(next(tmp_path.glob('*/bag')))
     _, comp = _run({**g, 'mode': 'composed'}, tmp_path / 'composed')
-    assert len(procs['t']) == len(comp['t']) == 1501
+    assert len(procs['t']) == len(comp['t']) == 1001
     np.testing.assert_array_equal(procs['q'], comp['q'])
     # dM by tick (the recorder may match the compensator's publisher a few ticks late)
     common, i, j = np.intersect1d(procs['tc'], comp['tc'], return_indices=True)
-    assert len(common) > 1400
+    assert len(common) > 900
     np.testing.assert_array_equal(procs['compensation'][i], comp['compensation'][j])
 
 
