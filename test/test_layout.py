@@ -75,6 +75,16 @@ def test_every_folder_says_what_it_holds(folder):
     assert doc and len(doc) > 80, folder
 
 
+def test_every_module_is_in_the_architecture():
+    """docs/architecture.md links every module of the package (a newcomer finds each one)."""
+    text = (PKG.parent / 'docs' / 'architecture.md').read_text()
+    modules = sorted(p.relative_to(PKG).as_posix() for p in PKG.rglob('*.py')
+                     if p.name != '__init__.py')
+    assert len(modules) > 30
+    missing = [m for m in modules if f'(../biped_control/{m})' not in text]
+    assert not missing, missing
+
+
 def test_the_checks_catch_a_violation(tmp_path, monkeypatch):
     """A node importing another, or the core importing rclpy, is found."""
     fake = PKG / 'nodes' / 'joint_servo.py'
