@@ -99,3 +99,8 @@ def test_command_line_writes_fig11_and_the_coefficients(level_synergies, tmp_pat
     assert an.main(['--synergy', str(tmp_path / 'none.npz'), '--out', str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith('analytic_synergy: error:')
+    (tmp_path / 'a_file').write_text('')
+    assert an.main(['--synergy', str(level_synergies[1.0]), '--out',
+                    str(tmp_path / 'a_file')]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and '--out' in err[0]

@@ -194,7 +194,12 @@ def main(argv=None) -> int:
         return 2
     fits = present(syn)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f'analytic_synergy: error: --out {out}: not a folder that can be made ({exc})',
+              file=sys.stderr)
+        return 2
     rec = {a: {'form': f.form, 'formula': FORMS[f.form][0], 'params': f.params,
                'rms_deg': math.degrees(f.rms), 'amplitude_deg': math.degrees(f.amplitude)}
            for a, f in fits.items()}
