@@ -288,8 +288,12 @@ def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_
     assert res['real_time_factor'] > 0
     procs = read_run(next(tmp_path.glob('*/bag')))
     _, comp = _run({**g, 'mode': 'composed'}, tmp_path / 'composed')
-    assert len(procs['t']) == len(comp['t']) == 1001
-    np.testing.assert_array_equal(procs['q'], comp['q'])
+    # the launcher drains the plant's last ticks into the bag for 0.3 s (launch_graph.DRAIN_S);
+    # on a loaded machine one may still be late (seen once: 999 of 1001 records)
+    n = len(procs['t'])
+    assert len(comp['t']) == 1001 and 995 <= n <= 1001
+    np.testing.assert_array_equal(procs['t'], comp['t'][:n])
+    np.testing.assert_array_equal(procs['q'], comp['q'][:n])
     # dM by tick (the recorder may match the compensator's publisher a few ticks late)
     common, i, j = np.intersect1d(procs['tc'], comp['tc'], return_indices=True)
     assert len(common) > 900

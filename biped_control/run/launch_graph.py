@@ -138,6 +138,7 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                 if name == 'plant_simulator' and rc in (0, 3):
                     log('launch_graph: the plant reached the end of the scenario'
                         + (' (fallen)' if rc == 3 else ''))
+                    _drain(ex, DRAIN_S)           # its last ticks, still on the way to the bag
                     res['status'] = 0 if rc == 0 else 1
                     if rc == 3:
                         res['reason'] = 'the biped fell'
@@ -248,6 +249,18 @@ class ProgressWatch:
             return (f'no progress: no tick for {self.stall_s:g} s at tick {int(self.ticks)} '
                     '(a node stopped, or a message it waits for never came)')
         return None
+
+
+#: s of wall time the launcher keeps spinning after the plant has ended in processes mode, so
+#: that the plant's last messages, still in the DDS queues, reach the recorder.
+DRAIN_S = 0.3
+
+
+def _drain(ex, seconds: float) -> None:
+    """Spin ``ex`` for ``seconds`` of wall time (the messages already sent are taken)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.02)
 
 
 def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
