@@ -50,8 +50,8 @@ from numpy.typing import ArrayLike
 from ..plant.model import BipedModel, COORDS, SIDES
 from .program import _periodic_interp, FunctionGenerators
 from ..synergy_file import Synergy
-from .transducer import (LOAD_THRESHOLD, perturbation_directions, SAGITTAL_BETAS,
-                         TransducerBlock)
+from .transducer import (FEEDBACK_FIELDS, LOAD_THRESHOLD, perturbation_directions,
+                         SAGITTAL_BETAS, TransducerBlock)
 
 
 def criterion(beta: ArrayLike, dbeta: ArrayLike, ddbeta: ArrayLike, beta_nom: ArrayLike,
@@ -338,6 +338,9 @@ class GyroCompensation:
         return p.gain * dM
 
 
+_DDPSI, _DDTHETA = FEEDBACK_FIELDS.index('ddpsi'), FEEDBACK_FIELDS.index('ddtheta')
+
+
 class TransducerCompensation:
     """The pressure-feedback path of Fig. 18: eqs. 35-39, then eq. 30 (two increment types).
 
@@ -368,5 +371,5 @@ class TransducerCompensation:
         if unloaded:
             return np.zeros(_N8)
         comp = self.gyro.comp[anchor]
-        return self.p.gain * comp.moments_from_increments(float(values[4]), float(values[5]),
-                                                          t=t_abs, gain=-1.0)
+        return self.p.gain * comp.moments_from_increments(
+            float(values[_DDPSI]), float(values[_DDTHETA]), t=t_abs, gain=-1.0)

@@ -392,16 +392,8 @@ class ZmpDynamics:
         In the paper's notation (eq. 1), ``Q Y' + Q1 = 0`` with the last two rows of ``Q`` being
         this Q and ``Q1 = M0``.  Cost: about 30 us per call (about 10 us of it in MuJoCo).
         """
-        ddc = self._ddc
-        ddc[:6] = dd_legs
-        self._place(np.asarray(coords, dtype=float), np.asarray(dcoords, dtype=float), ddc,
-                    anchor, np.asarray(anchor_pos, dtype=float), pivot)
-        H = self._H
-        mujoco.mj_fullM(self.m, self.data, H)
-        L2 = self._moment_map(np.asarray(p, dtype=float))
-        M0 = L2 @ self._qfrc_inv[0:6]
-        Q = L2 @ (H[0:6] @ self._G[:, _I_PSI:_I_THETA + 1])
-        return M0, Q
+        M0, D = self.moment_sensitivities(coords, dcoords, dd_legs, p, anchor, anchor_pos, pivot)
+        return M0, D[:, _I_PSI:_I_THETA + 1]
 
     def moment_sensitivities(self, coords: Sequence[float], dcoords: Sequence[float],
                              dd_legs: Sequence[float], p: Sequence[float], anchor: str = 'l',
