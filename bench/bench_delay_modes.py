@@ -90,7 +90,7 @@ class Linearized:
             self.C[j, dof] = self.C[8 + j, nv + dof] = 1.0
 
     def inertia(self) -> np.ndarray:
-        """Return the drives' contact-constrained inertia (8x8): the inverse of dqacc/dtau."""
+        """Return the drives' contact-constrained 8x8 inertia matrix, the inverse of dqacc/dtau."""
         M = np.linalg.inv(self.B[self.nv + np.array(self.dofs)] / H)
         return 0.5 * (M + M.T)
 
