@@ -55,6 +55,12 @@ from biped_control.synergy_file import Synergy  # noqa: E402
 DT, H, TAU_A = 0.002, 0.001, 0.03
 
 
+def drive_dofs(m) -> list:
+    """Return the dof index of each drive's joint (COORDS order)."""
+    act = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in COORDS]
+    return [int(m.jnt_dofadr[m.actuator_trnid[a, 0]]) for a in act]
+
+
 def nominal_states(syn, seconds):
     """Return the plant states (qpos, qvel, torques) at every tick of a nominal run."""
     states, step = [], simulation.Plant.step
@@ -64,10 +70,10 @@ def nominal_states(syn, seconds):
         return step(self, tq, n)
     simulation.Plant.step = recording
     try:
-        res = control_loop.run(syn, seconds)
+        control_loop.run(syn, seconds)
     finally:
         simulation.Plant.step = step
-    return res, states
+    return states
 
 
 class Linearized:
@@ -78,7 +84,7 @@ class Linearized:
         d = mujoco.MjData(m)
         d.qpos[:], d.qvel[:] = state[0], state[1]
         act = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in COORDS]
-        self.dofs = [int(m.jnt_dofadr[m.actuator_trnid[a, 0]]) for a in act]
+        self.dofs = drive_dofs(m)
         d.ctrl[act] = state[2]
         mujoco.mj_forward(m, d)
         nv = self.nv = m.nv
@@ -133,9 +139,7 @@ def worst_mode(lins, gains, n_delay):
 def with_armature(m0, arm):
     """Return a copy of the plant model with ``arm`` [kg m^2] on the 8 drives' joints."""
     m = copy.deepcopy(m0)
-    for a, name in enumerate(COORDS):
-        aid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
-        m.dof_armature[m.jnt_dofadr[m.actuator_trnid[aid, 0]]] += arm[a]
+    m.dof_armature[drive_dofs(m)] += arm
     return m
 
 
@@ -168,27 +172,34 @@ def simulate_armature(syn, arm, scale, zeta_scale, delay, seconds):
 
 
 def simulate_oracle(syn, f_hz, zeta, delay, seconds):
-    """Walk the plant with the oracle gains of the analysis; return the fall time or None.
+    """Walk the plant with the oracle gains; return (fall time or None, first drive past 10°).
 
     The servo demand is ``F_L + tau_a F_L' + Mc (w^2 e + 2 zeta w e')`` on the reading
     ``delay`` old (e: the program minus the reading), lagged and saturated as the shipped
     servos; ``Mc`` the drives' inertia with the plant's active constraints (MuJoCo's
-    efc rows, their regularization included) at the current state.
+    efc rows, their regularization included) at the current state.  The second value is
+    (drive, s) of the first drive whose tracking error exceeded 10 degrees, or None.
     """
     plant = simulation.Plant(BipedModel())
     m, d = plant.model, plant.data
     fg, ff = program.FunctionGenerators(syn), program.LoadFeedforward(syn)
     plant.reset_from_synergy(syn, 0.0)
     tmax = program.default_tau_max(syn)
-    dofs = Linearized(m, (d.qpos, d.qvel, np.zeros(8))).dofs
+    dofs = drive_dofs(m)
     wn, nv = 2 * math.pi * f_hz, m.nv
     decay, n_delay = math.exp(-DT / TAU_A), int(round(delay / H))
     tau = ff.loads(0.0)[0].copy()
     past = [plant.joint_state()]
+    first = None
     for k in range(int(round(seconds / DT))):
         t = k * DT
+        ref = fg(t)
+        if first is None:
+            big = np.abs(past[-1][0] - ref) > math.radians(10.0)
+            if big.any():
+                first = (COORDS[int(np.argmax(big))], t)
         if plant.fallen():
-            return t
+            return t, first
         mujoco.mj_forward(m, d)
         full = np.zeros((nv, nv))
         mujoco.mj_fullM(m, d, full)
@@ -202,13 +213,13 @@ def simulate_oracle(syn, f_hz, zeta, delay, seconds):
         Mc = 0.5 * (Mc + Mc.T)
         q, dq = past[max(0, len(past) - 1 - n_delay)]
         F, dF = ff.loads(t)
-        cmd = F + TAU_A * dF + Mc @ (wn * wn * (fg(t) - q) + 2 * zeta * wn * (fg(t, 1) - dq))
+        cmd = F + TAU_A * dF + Mc @ (wn * wn * (ref - q) + 2 * zeta * wn * (fg(t, 1) - dq))
         tau = np.clip(cmd + (tau - cmd) * decay, -tmax, tmax)
         for _ in range(int(round(DT / H))):
             plant.step(tau, 1)
             past.append(plant.joint_state())
         del past[:-(n_delay + 1)]
-    return None
+    return None, first
 
 
 def main() -> None:
@@ -221,7 +232,7 @@ def main() -> None:
     syn = Synergy.load(args.synergy)
     bm = BipedModel()
     m0 = simulation.Plant(bm).model
-    res, states = nominal_states(syn, 0.6)
+    states = nominal_states(syn, 0.6)
     ticks = list(range(10, 300, 15))
     sp = program.make_servo_params(syn)
     kp0, kd0 = np.array([p.kp for p in sp]), np.array([p.kd for p in sp])
@@ -284,8 +295,9 @@ def main() -> None:
                   '| change | no delay | 5 ms |', '|---|---|---|']
         cells = []
         for delay in (0.0, 0.005):
-            t_fall = simulate_oracle(syn, 6.0, 1.2, delay, 10.0)
-            cells.append('walks' if t_fall is None else f'falls at {t_fall:.2f} s')
+            t_fall, first = simulate_oracle(syn, 6.0, 1.2, delay, 10.0)
+            past10 = '' if first is None else f' ({first[0]} past 10° at {first[1]:.3f} s)'
+            cells.append(('walks' if t_fall is None else f'falls at {t_fall:.2f} s') + past10)
         lines.append('| oracle Mc gains, 6 Hz, zeta 1.2 | ' + ' | '.join(cells) + ' |')
         print(lines[-1], flush=True)
         for a, c, z in ((1.0, 0.5, 1.5), (2.0, 1.0, 1.0)):
