@@ -11,6 +11,9 @@
 /**:
   ros__parameters:
     synergy_file: out/synergy/level/synergy.npz   # relative to the working directory
+    # The servo parameters (bandwidth_hz, frontal_bandwidth_hz, zeta, tau_a, tau_max) are
+    # declared by plant_simulator (the drives), load_feedforward and every joint_servo and
+    # must agree: change them here, for all nodes at once.
 /**/plant_simulator:
   ros__parameters:
     clock_every: 10              # /clock every 20 ms: all the program publishers need

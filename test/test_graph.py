@@ -427,7 +427,8 @@ def test_the_replanner_reacts_to_a_push_and_returns(level_file, replanner_librar
 
     A 30 N push backwards on the trunk at 1.6 s makes the external synergy deviate by more
     than the threshold (0.02 rad RMS) in the second single support after it; the replanner
-    chooses the nearest member of the library, (S, T) = (1.05, 1.05 T0), switches every
+    asks for a longer, slower step (eqs. 53-57: S 1.06, T 1.02 T0), chooses the nearest
+    member of the library, (S, T) = (1.05, T0), switches every
     follower to it at the next step boundary and returns to (1, T0) along eq. 45 (return
     steps 4), all through stamped gait commands.  The biped is upright through the excursion
     and the return.  What the measurement says beyond this run (docs/bench/replanner.md):
@@ -449,7 +450,7 @@ def test_the_replanner_reacts_to_a_push_and_returns(level_file, replanner_librar
     T0 = Synergy.load(level_file).period
     moved = [(c['S'], c['T']) for c in cmds[:-1]]
     assert moved and all((S, T) != (1.0, T0) for S, T in moved)
-    assert any(S != 1.0 for S, _ in moved) and any(T != T0 for _, T in moved)   # S and T
+    assert any(S != 1.0 for S, _ in moved)
     assert (cmds[-1]['S'], cmds[-1]['T']) == (1.0, T0) and cmds[-1]['lambda'] > 0
     dec = rec['decisions'][-1]
     assert dec['p_a'][0] > 1.0 and dec['p_a'][1] > T0            # eqs. 53-57: longer, slower

@@ -28,6 +28,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from biped_control.blocks.program import drive_servo_params
 from biped_control.plant.model import COORDS
 from biped_control.nodes.common import QOS_CONTROL
 from biped_control.nodes.plant_simulator import PlantSimulator
@@ -98,7 +99,15 @@ def test_lockstep_advances_tick_by_tick(rclpy_context, synergy_file, spin_until)
     assert stamps[0] == 0
     assert np.all(np.diff(stamps) == PERIOD_NS)
     assert list(probe.states[0].name) == list(COORDS)
-    np.testing.assert_allclose(probe.states[1].effort, loads)
+    # the drives start at the nominal loads; with the valve demand held at those loads, each
+    # drive's tachometer loop pulls its torque by -kd dq, through the pressure lag (tau_a
+    # 30 ms) over the tick's two physics steps: the mean rate of the tick, to first order
+    np.testing.assert_allclose(probe.states[0].effort, loads)
+    bank = drive_servo_params(syn)
+    dq = 0.5 * (np.array(probe.states[0].velocity) + np.array(probe.states[1].velocity))
+    lag = 1.0 - np.exp(-PERIOD_NS / 1e9 / bank.tau_a)
+    np.testing.assert_allclose(probe.states[1].effort, loads - lag * bank.kd * dq,
+                               rtol=0.05, atol=3.0)   # the rates change within the tick
     last = stamps[-1]
     assert spin_until(ex, lambda: any(_ns(c.clock) == last for c in probe.clocks))
     clocks = {_ns(c.clock) for c in probe.clocks}
@@ -223,14 +232,16 @@ def test_same_commands_give_the_same_states(rclpy_context, synergy_file, spin_un
 
 
 def test_realtime_steps_on_its_own_until_duration(rclpy_context, synergy_file, spin_until):
-    """Realtime mode steps without commands (zero torque) and stops at duration."""
+    """Realtime mode steps without commands (zero demand) and stops at duration."""
     plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: np.zeros(8),
                               mode='realtime', duration=0.02)
     probe.answer = 0
     assert spin_until(ex, lambda: plant.finished)
     assert plant.tick == 10
     assert spin_until(ex, lambda: len(probe.states) >= 11)
-    assert list(probe.states[-1].effort) == [0.0] * 8
+    # the drives ran on zero valve demands (their torques: the tachometer loops' alone)
+    assert list(plant.newest) == [0.0] * 8
+    assert list(probe.states[-1].effort) == list(plant.plant.torques)
     plant.destroy_node()
     probe.destroy_node()
 

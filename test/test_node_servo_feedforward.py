@@ -30,7 +30,7 @@ from biped_control.nodes.function_generator import FunctionGenerator
 from biped_control.nodes.joint_servo import JointServo
 from biped_control.nodes.load_feedforward import LoadFeedforward
 from biped_control.blocks.program import drive_servo_params, LoadProgram
-from biped_control.blocks.servo import equivalent_input, PneumaticServo, ServoParams
+from biped_control.blocks.servo import equivalent_input
 from biped_control.synthesis.synergy import Synergy
 
 pytestmark = pytest.mark.ros
@@ -69,9 +69,9 @@ def test_feedforward_is_the_servo_inverse_of_the_loads(rclpy_context, synergy_fi
     probe.destroy_node()
 
 
-def test_servo_torque_matches_the_core_and_bad_input_is_counted(rclpy_context, synergy_file,
+def test_servo_demand_matches_the_core_and_bad_input_is_counted(rclpy_context, synergy_file,
                                                                 spin_until):
-    """Program + feedforward + joint state in, the core servo's torque out; NaN is rejected."""
+    """Program + feedforward + joint state in, the valve demand out; NaN is rejected."""
     syn = Synergy.load(synergy_file)
     over = [Parameter('synergy_file', value=str(synergy_file)),
             Parameter('use_sim_time', value=True)]
@@ -99,13 +99,10 @@ def test_servo_torque_matches_the_core_and_bad_input_is_counted(rclpy_context, s
     assert spin_until(ex, lambda: len(cmds) == 1)
     assert cmds[0].name == ['l_knee'] and cmds[0].header.stamp.nanosec == 10_000_000
     bank = drive_servo_params(syn)
-    ref = PneumaticServo(ServoParams(kp=float(bank.kp[k]), kd=float(bank.kd[k]), tau_a=0.03,
-                                     tau_max=float(bank.tau_max[k])),
-                         torque0=float(syn.loads[0, k]))     # servos start at the loads
     u = syn.evaluate(1.01, 0, k)
     F, dF = LoadProgram(syn).at(1.01)
     K, _ = equivalent_input(F, dF, np.zeros(8), syn.evaluate(1.01, 1), bank)
-    expect = ref.step(0.002, u + K[k], phi, dphi)
+    expect = bank.kp[k] * (u + K[k] - phi)        # the valve demand: the drive has the rate loop
     assert cmds[0].effort[0] == pytest.approx(expect, rel=1e-6, abs=1e-6)
     # bad input: NaN and a wrong length are rejected and counted, the node keeps running
     bad = JointState(name=list(COORDS), position=[float('nan')] * 8, velocity=[0.0] * 8)
@@ -152,6 +149,6 @@ def test_synced_servo_waits_for_the_dM_of_its_tick(rclpy_context, synergy_file, 
     assert spin_until(ex, lambda: sv.ticks == 1)
     ref.programs, ref.feedforwards, ref.dM = sv.programs, sv.feedforwards, -3.0
     ref.on_state(js)                                        # the same tick with that dM
-    assert sv.servo.torque == ref.servo.torque
+    assert sv.demand == ref.demand
     for n in (fg, ff, sv, ref, probe):
         n.destroy_node()

@@ -182,7 +182,7 @@ def test_servo_joint_states_flood_and_sequence_attacks(servo_kit, synergy_file):
         sv.on_state(_state(syn, k * PERIOD_NS))
         ref.on_state(_state(syn, k * PERIOD_NS))
     assert sv.ticks == 5
-    torque, answers = sv.servo.torque, sv.cmd.count
+    torque, answers = sv.demand, sv.cmd.count
     good = _state(syn, 5 * PERIOD_NS)
     bad = list(_bad_vectors(good, ('position', 'velocity')))
     bad += list(_bad_stamps(good, 4 * PERIOD_NS))
@@ -194,12 +194,12 @@ def test_servo_joint_states_flood_and_sequence_attacks(servo_kit, synergy_file):
     assert counted == sent
     assert sv.counters['late_states'] == FLOOD and sv.counters['repeated_ticks'] == FLOOD
     assert sv.counters['conflicting_states'] == FLOOD and sv.counters['early_states'] == FLOOD
-    assert sv.ticks == 5 and sv.servo.torque == torque       # the model never stepped
+    assert sv.ticks == 5 and sv.demand == torque       # no other answer
     assert sv.cmd.count == answers + 2 * FLOOD               # repeated ticks: the same answer
     assert not sv.cmd.bad
     sv.on_state(good)
     ref.on_state(good)
-    assert sv.ticks == 6 and sv.servo.torque == ref.servo.torque
+    assert sv.ticks == 6 and sv.demand == ref.demand
 
 
 def test_servo_program_feedforward_and_compensation_floods(servo_kit, synergy_file):
@@ -256,7 +256,7 @@ def test_servo_program_feedforward_and_compensation_floods(servo_kit, synergy_fi
     sv.on_compensation(good_dm)
     ref.on_state(_state(syn, 5 * PERIOD_NS))
     ref.on_compensation(good_dm)
-    assert sv.ticks == ref.ticks == 3 and sv.servo.torque == ref.servo.torque
+    assert sv.ticks == ref.ticks == 3 and sv.demand == ref.demand
     assert not sv.cmd.bad
 
 

@@ -32,6 +32,23 @@ Servo model (one joint; every parameter may also be a numpy array for a bank of 
     ``tau(t + dt) = tau_cmd + (tau(t) - tau_cmd) exp(-dt / tau_a)``, then applies the slew limit
     and the saturation.
 
+Where the two loops close (the position loop over the graph, the rate loop at the drive)
+    The valve law splits in two parts that see different sensors.  The position channel
+    ``v = kp (u - phi) + dM`` (:func:`valve_demand`, saturated at the plant's
+    ``limits.max_torque``) is what a joint_servo node computes from
+    the joint angle it receives over the node graph, ``sensor_delay`` late.  The tachometer
+    channel ``- kd phi'`` is summed at the valve itself, from the drive's own tachometer, so
+    it acts on the rate of the instant: :meth:`PneumaticServo.drive` (``tau_cmd = v - kd
+    phi'``, then the lag and the saturation) is the drive, simulated with the plant
+    (:class:`biped_control.plant.simulation.Plant` with ``drives``) at every physics step.
+    This is the analog servo amplifier of the 1972 machine, and the velocity loop of every
+    servo drive since.  It is also what the closed loop needs: with the whole PD law on a
+    delayed reading, 1 ms of delay destabilizes the light bodies under the large rate gain
+    (the swing leg, the pelvis between the hips and the trunk, at 60-75 Hz); with the rate
+    loop at the drive the loop linearized over a step is as stable with 5 ms of delay as
+    without (python bench/bench_delay_modes.py, docs/bench/delay_modes.md).  Both parts
+    together are exactly :meth:`PneumaticServo.step`, so K_j below is unchanged.
+
 "Reasonable (not high) gain" (Fig. 18 text)
     On a joint of reflected inertia ``J`` the loop is ``J tau_a s^3 + J s^2 + kd s + kp = 0``;
     Routh's criterion gives stability iff ``kd > tau_a kp``, whatever ``J``.
@@ -148,6 +165,26 @@ class PneumaticServo:
             self._ta = float(p.tau_a)
             self._dt = None
 
+    def drive(self, dt: float, demand: ArrayLike, dphi: ArrayLike) -> float | np.ndarray:
+        """Advance the drive by ``dt`` [s] on the valve ``demand`` [N m]; return the torque.
+
+        The drive's part of the valve law: ``tau_cmd = demand - kd phi'`` with ``dphi`` the
+        drive's own tachometer rate [rad/s] of the instant, then the lag, the slew limit and
+        the saturation as :meth:`step` (which is ``drive(dt, kp (u - phi) + dM, dphi)``).
+        ``demand`` is the position channel :func:`valve_demand` of the servo node.
+        """
+        if not dt > 0:
+            raise ValueError(f'dt must be positive, got {dt}')
+        p = self.params
+        cmd = np.asarray(demand, float) - p.kd * np.asarray(dphi, float)
+        decay = np.exp(-dt / np.asarray(p.tau_a, float))
+        new = cmd + (self.torque - cmd) * decay
+        if p.rate_max is not None:
+            lim = np.asarray(p.rate_max, float) * dt
+            new = self.torque + np.clip(new - self.torque, -lim, lim)
+        self.torque = np.clip(new, -p.tau_max, p.tau_max)
+        return float(self.torque) if self.torque.ndim == 0 else self.torque.copy()
+
     def command(self, u: ArrayLike, phi: ArrayLike, dphi: ArrayLike,
                 dM: ArrayLike = 0.0) -> np.ndarray:
         """Return the demanded (unlagged) torque ``kp (u - phi) - kd phi' + dM`` [N m]."""
@@ -172,15 +209,25 @@ class PneumaticServo:
             new = cmd + (float(self.torque) - cmd) * self._decay
             self.torque = min(max(new, -self._tm), self._tm)
             return self.torque
-        p = self.params
-        cmd = self.command(u, phi, dphi, dM)
-        decay = np.exp(-dt / np.asarray(p.tau_a, float))
-        new = cmd + (self.torque - cmd) * decay
-        if p.rate_max is not None:
-            lim = np.asarray(p.rate_max, float) * dt
-            new = self.torque + np.clip(new - self.torque, -lim, lim)
-        self.torque = np.clip(new, -p.tau_max, p.tau_max)
-        return float(self.torque) if self.torque.ndim == 0 else self.torque.copy()
+        return self.drive(dt, np.asarray(self.params.kp, float) * (np.asarray(u, float) - phi)
+                          + dM, dphi)
+
+
+def valve_demand(kp, u, phi, dM=0.0, limit=math.inf):
+    """Return the position channel of the valve law, ``kp (u - phi) + dM`` [N m], saturated.
+
+    What a joint_servo node sends to its drive: ``u = phi_j + K_j`` [rad], ``phi`` the joint
+    angle the node has received [rad], ``dM`` the compensating moment [N m]; floats or arrays.
+    The amplifier saturates the demand at ``+-limit`` (the nodes and the reference loop use
+    the plant's ``limits.max_torque``, config/biped.yaml).  Along the program the demand is
+    ``F_L + tau_a F_L' + kd phi_j'``, so it exceeds the torque limit where the rate is large
+    (1.35 kN m at the knee in the level gait); the drive adds its own rate feedback
+    (:meth:`PneumaticServo.drive`) and saturates the torque.
+    """
+    if type(kp) is type(u) is type(phi) is type(dM) is float:
+        return min(max(kp * (u - phi) + dM, -limit), limit)
+    lim = np.asarray(limit, float)
+    return np.clip(np.asarray(kp, float) * (np.asarray(u, float) - phi) + dM, -lim, lim)
 
 
 def equivalent_input(F_L: ArrayLike, dF_L: ArrayLike, phi: ArrayLike, dphi: ArrayLike,

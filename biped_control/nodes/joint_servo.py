@@ -12,23 +12,29 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""joint_servo: one pneumatic phi_j-servo of Fig. 18 (biped_control.blocks.servo.PneumaticServo).
+"""joint_servo: the position loop of one pneumatic phi_j-servo of Fig. 18.
 
 Input: the position command u = phi_j(t) + K_j(t) — the function generator's program plus the
 equivalent input of the load feedforward — and the compensating moment dM_j of the
-compensator (eq. 30); output: the joint torque.  One instance per drive: the six leg joints
-and, as further instances of the same executable, the trunk (psi) and frontal (theta) drives.
+compensator (eq. 30); output: the valve demand ``kp (u - phi) + dM`` [N m]
+(biped_control.blocks.servo.valve_demand) for the angle phi received.  The rest of the servo,
+the tachometer loop ``- kd phi'``, the pressure lag and the saturation, is the drive's: it
+acts on the drive's own rate of the instant and is simulated with the plant
+(plant_simulator; biped_control.blocks.servo says why).  The servo parameters (bandwidth_hz,
+zeta, tau_a, tau_max) must therefore be the plant's and the load feedforward's too, as
+launch_graph passes them.  One instance per drive: the six leg joints and, as further
+instances of the same executable, the trunk (psi) and frontal (theta) drives.
 
 Each joint state message is one control tick: the servo evaluates the program windows at the
-message's stamp, steps its valve-and-lag model over the time since the last tick and publishes
-the torque stamped with the same time (so that a lock-step plant can match it to the tick).
+message's stamp and publishes the demand stamped with the same time (so that a lock-step
+plant can match it to the tick).
 Bad messages (NaN or inf, wrong lengths, unknown joint names, windows that do not cover the
 tick) are rejected, counted and logged; the servo keeps its last good data.
 
 Topics: subscribes ``joint_states`` (sensor_msgs/JointState), ``program/<joint>`` and
 ``feedforward`` (trajectory_msgs/JointTrajectory), ``compensation`` (sensor_msgs/JointState,
 effort = dM per drive); publishes ``joint_commands`` (sensor_msgs/JointState, name = [joint],
-effort = [torque]).
+effort = [valve demand, N m]).
 """
 
 from __future__ import annotations
@@ -41,7 +47,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..plant.model import COORDS
 from ..blocks.program import ProgramWindow
-from ..blocks.servo import PneumaticServo, ServoParams
+from ..blocks.servo import valve_demand
+from ..params import load_limits
 from .common import (BipedNode, bounded, load_synergy, ParameterSpec,
                      POSITION_LIMIT, QOS_CONTROL, QOS_PROGRAM, RATE_LIMIT, run_node, stamp_ns,
                      STORE_HORIZON_NS, TickJoin, valid_stamp_ns, VALUE_LIMIT)
@@ -125,7 +132,7 @@ class WindowStore:
 
 
 class JointServo(BipedNode):
-    """Track u = phi_j + K_j with a reasonable-gain pneumatic servo; publish the torque."""
+    """Track u = phi_j + K_j with a reasonable-gain servo; publish the valve demand."""
 
     def __init__(self, **kwargs):
         """Declare the parameters, build the servo model, subscribe and publish."""
@@ -135,12 +142,10 @@ class JointServo(BipedNode):
         syn = load_synergy(self.p['synergy_file'])
         self.joint = self.p['joint']
         k = COORDS.index(self.joint)
-        bank = servo_bank(self, syn)
-        self.params = ServoParams(kp=float(bank.kp[k]), kd=float(bank.kd[k]),
-                                  tau_a=self.p['tau_a'], tau_max=float(bank.tau_max[k]))
-        # the valve starts at the nominal load of the first tick, as the plant is reset onto the
-        # synergy (plant.simulation.Plant.reset_from_synergy) with the drives at those loads
-        self.servo = PneumaticServo(self.params, torque0=float(syn.loads[0, k]))
+        bank = servo_bank(self, syn)                        # the drive has kd, tau_a
+        self.kp = float(bank.kp[k])
+        self.limit = load_limits().max_torque        # what the plant accepts
+        self.demand = math.nan                              # the last demand published
         self.k = k
         self.programs = WindowStore()
         self.feedforwards = WindowStore()
@@ -165,7 +170,7 @@ class JointServo(BipedNode):
         self.create_subscription(JointState, 'compensation', self.on_compensation, QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
         self.create_timer(1.0, lambda: self.publish_diagnostics(
-            values={'ticks': self.ticks, 'torque': float(self.servo.torque)}))
+            values={'ticks': self.ticks, 'demand': self.demand}))
 
     @property
     def program(self) -> ProgramWindow | None:
@@ -284,10 +289,10 @@ class JointServo(BipedNode):
         return False
 
     def on_state(self, msg: JointState) -> None:
-        """One control tick: compute and publish the torque for the measured state.
+        """One control tick: compute and publish the valve demand for the measured state.
 
         This runs once per tick in each of the 8 servos, so it is kept to plain floats
-        (ProgramWindow.value, the servo's scalar law) and one reused output message.
+        (ProgramWindow.value, valve_demand) and one reused output message.
         """
         names = msg.name
         n = len(names)
@@ -309,7 +314,6 @@ class JointServo(BipedNode):
             return
         self.ns_seen = ns
         t = ns / 1e9
-        dt = self.p['control_period'] if self.ns_prev is None else (ns - self.ns_prev) / 1e9
         program = self.programs.covering(t)
         if program is None:
             self.counters['program_missing'] += 1
@@ -327,11 +331,10 @@ class JointServo(BipedNode):
                 self.counters['feedforward_missing'] += 1   # no answer: a lock-step plant
                 return                                      # repeats the tick
             u += ff.value(t)
-        before = self.servo.torque
-        tau = self.servo.step(dt, u, phi, dphi, dM)
+        tau = valve_demand(self.kp, u, phi, dM, self.limit)
         if not math.isfinite(tau):
-            self.servo.torque = before                      # keep the model's last good state
-            return self.reject('joint_states: the torque computed is not finite')
+            return self.reject('joint_states: the valve demand computed is not finite')
+        self.demand = tau
         self.t_prev, self.ns_prev, self.answered = t, ns, (phi, dphi)
         self.ticks += 1
         out = self._out

@@ -15,8 +15,12 @@
 """plant_simulator: the MuJoCo biped of Fig. 18 (biped_control.plant.simulation.Plant) as a node.
 
 The plant starts in the synergy's pose at phase 0 (Plant.reset_from_synergy) and advances
-``control_period / timestep`` physics steps per control tick, holding the drive torques over
-the tick.  It is the source of the sim time: tick k is at t_k = k * control_period, published
+``control_period / timestep`` physics steps per control tick, holding the servos' valve
+demands over the tick.  It simulates the eight pneumatic drives too (Plant with ``drives``):
+each closes its tachometer loop on its own rate at every physics step, lags and saturates
+(biped_control.blocks.servo.PneumaticServo.drive), with the servo parameters (bandwidth_hz,
+frontal_bandwidth_hz, zeta, tau_a, tau_max), which must be the servos' (launch_graph passes
+the same).  It is the source of the sim time: tick k is at t_k = k * control_period, published
 on ``/clock`` (when ``publish_clock``) and as the stamp of every message of the tick.
 
 Modes
@@ -39,9 +43,10 @@ r_A, r_B, r_C], effort = the six transducer forces in N of Fig. 9, the touch sen
 ground the normal force is the vertical one) — these three only while somebody subscribes
 them — and last ``joint_states``
 (sensor_msgs/JointState: the 8 internal coordinates, their rates, and as effort the torques
-applied during the previous tick), all with QOS_CONTROL.
+of the drives at the end of the previous tick), all with QOS_CONTROL.
 
-Subscribes ``joint_commands`` (sensor_msgs/JointState: name = the drives, effort = torques,
+Subscribes ``joint_commands`` (sensor_msgs/JointState: name = the drives, effort = the valve
+demands ``kp (u - phi) + dM`` of the servos, N m,
 stamp = the tick answered) and ``push`` (geometry_msgs/WrenchStamped: wrench.force [N, world]
 applied at the CoM of the body named in header.frame_id for ``push_duration``, from the first
 tick at or after header.stamp: a push stamped ahead is held until its time, so a scenario is
@@ -54,7 +59,7 @@ state) it stops stepping, reports it (diagnostics ERROR, ``unstable`` in the res
 it to the 8 servos), a further publisher on ``joint_commands`` (a second servo for a drive, a
 stray tool) would decide some ticks' torques, since the first command of a tick counts: the
 plant then stops stepping, names the publishers (diagnostics ERROR, ``interference`` in the
-result) and, with ``exit_when_done``, ends with exit status 5.  Torques beyond
+result) and, with ``exit_when_done``, ends with exit status 5.  Demands beyond
 ``limits.max_torque`` and pushes beyond ``limits.max_push_force`` (config/biped.yaml) are
 rejected and counted.
 
@@ -84,6 +89,7 @@ from ..plant.simulation import Plant, TRANSDUCER_ORDER
 from ..params import load_limits
 from .common import (BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, run_node,
                      stamp_msg, STORE_HORIZON_NS, valid_stamp_ns)
+from .programs import SERVO_PARAMS, servo_bank
 
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz: the plant starts in its pose at phase 0',
@@ -121,7 +127,7 @@ PARAMS = (
     ParameterSpec('publish_clock', True, 'publish the sim time on /clock'),
     ParameterSpec('clock_every', 1, 'publish /clock every this many ticks (each node on sim '
                   'time pays one callback per /clock message)', lo=1, hi=1000),
-)
+) + SERVO_PARAMS
 
 #: Exit status of a run the simulation of which became unstable (run_node: the done future).
 UNSTABLE_STATUS = 4
@@ -142,7 +148,11 @@ class PlantSimulator(BipedNode):
         super().__init__('plant_simulator', PARAMS, **kwargs)
         self.bm = BipedModel()
         self.limits = load_limits()
-        self.plant = Plant(self.bm)
+        if not self.p['synergy_file']:
+            raise ValueError('parameter synergy_file is required')
+        self.synergy = load_synergy(self.p['synergy_file'])
+        self.synergy.check_biped(self.bm.params, "the plant's model")
+        self.plant = Plant(self.bm, drives=servo_bank(self, self.synergy))
         ts = self.plant.timestep
         period = self.p['control_period']
         ratio = period / ts
@@ -156,10 +166,6 @@ class PlantSimulator(BipedNode):
         if abs(d_ratio - self.n_delay) > 1e-6:
             raise ValueError(f"parameter sensor_delay = {self.p['sensor_delay']} s must be an "
                              f'integer multiple of the model timestep {ts} s')
-        if not self.p['synergy_file']:
-            raise ValueError('parameter synergy_file is required')
-        self.synergy = load_synergy(self.p['synergy_file'])
-        self.synergy.check_biped(self.bm.params, "the plant's model")
         self.reset_info = info = self.plant.reset_from_synergy(self.synergy, t=0.0)
         self.index = {n: k for k, n in enumerate(COORDS)}
         self.tick = 0
@@ -287,7 +293,7 @@ class PlantSimulator(BipedNode):
 
     # ------------------------------------------------------------------ stepping
     def advance(self, torques: np.ndarray) -> bool:
-        """Step the plant one tick with ``torques`` (COORDS order); return False when done."""
+        """Step the plant one tick with the valve demands ``torques`` (COORDS); False when done."""
         if self.finished:
             return False
         if self.tick % 100 == 0 and not self.check_command_publishers():   # every 0.2 s
@@ -318,7 +324,7 @@ class PlantSimulator(BipedNode):
         if why is not None:
             self._stop_unstable(why)
             return False
-        self.applied = np.array(torques, dtype=float)
+        self.applied = self.plant.torques
         self.tick += 1
         if not self.fell and self.plant.fallen():
             self.fell = True

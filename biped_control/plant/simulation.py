@@ -59,6 +59,7 @@ import mujoco
 import numpy as np
 
 from .model import BipedModel, COORDS, SIDES, TRANSDUCERS
+from ..blocks.servo import PneumaticServo, ServoParams
 from ..synergy_file import CONTACT_NAMES
 from ..synthesis.zmp import ZmpDynamics
 
@@ -84,11 +85,18 @@ class Plant:
     """
 
     def __init__(self, bm: BipedModel, fall_height: float | None = None,
-                 rigid_parallelogram: bool = True, mass_scale: float = 1.0):
+                 rigid_parallelogram: bool = True, mass_scale: float = 1.0,
+                 drives: ServoParams | None = None):
         """Create the simulation data (on a stiffened copy of ``bm.model`` by default).
 
         ``mass_scale`` multiplies every body's mass and inertia of the simulated biped (not of
         ``bm``, from which the synergy and the feedforward were computed): a model error.
+        ``drives`` (the 8 drives' ServoParams, (8,) arrays in COORDS order; None: torque
+        input) makes the plant simulate the pneumatic drives of Fig. 18 too: :meth:`step` then
+        takes the servos' valve demands, and at every physics step each drive closes its
+        tachometer loop on its own rate, lags and saturates
+        (:meth:`biped_control.blocks.servo.PneumaticServo.drive`); :attr:`torques` are the
+        drive torques.
         """
         self.bm = bm
         if not mass_scale > 0:
@@ -127,6 +135,7 @@ class Plant:
         self._push_steps = 0
         self._fresh = False
         self._cf = np.zeros(6)
+        self.drives = None if drives is None else PneumaticServo(drives, np.zeros(len(COORDS)))
         self.reset()
 
     def _sensor_adr(self, name: str) -> int:
@@ -193,6 +202,8 @@ class Plant:
         dz = self.settle_depth(F[2], loads, ground_z=float(pos[2])) if settle else 0.0
         self.data.qpos[2] -= dz
         self.data.ctrl[self._act] = loads
+        if self.drives is not None:
+            self.drives.reset(loads)
         self._fresh = False
         return {'t': float(t), 'anchor': anchor, 'anchor_pos': pos, 'ground_force': F,
                 'loads': loads, 'settle_depth': dz}
@@ -258,10 +269,12 @@ class Plant:
 
     # ------------------------------------------------------------------ input
     def step(self, torques8: Sequence[float], n_substeps: int = 1) -> None:
-        """Apply the 8 drive torques (COORDS order, N m) and advance ``n_substeps`` steps.
+        """Apply the 8 drive inputs (COORDS order, N m) and advance ``n_substeps`` steps.
 
-        The torques are held over the steps (zero-order hold); each step is one ``mj_step`` of
-        ``bm.model.opt.timestep``.  A pending :meth:`push` is applied while it lasts.
+        The inputs are torques, or with ``drives`` the valve demands of the servos; either is
+        held over the steps (zero-order hold).  Each step is one ``mj_step`` of
+        ``bm.model.opt.timestep``, with the drives stepped before it on the rates of that
+        instant.  A pending :meth:`push` is applied while it lasts.
         """
         tq = np.asarray(torques8, dtype=float)
         if tq.shape != (len(COORDS),):
@@ -269,8 +282,13 @@ class Plant:
         if not np.all(np.isfinite(tq)):
             raise ValueError(f'non-finite torque: {tq}')
         m, d = self.model, self.data
-        d.ctrl[self._act] = tq
+        drives = self.drives
+        if drives is None:
+            d.ctrl[self._act] = tq
         for _ in range(int(n_substeps)):
+            if drives is not None:
+                d.ctrl[self._act] = drives.drive(self.timestep, tq,
+                                                 self.bm.coord_velocity(d.qvel))
             if self._push_steps > 0:
                 self._push_steps -= 1
                 if self._push_steps == 0:
@@ -280,6 +298,11 @@ class Plant:
                 d.xfrc_applied[self._push_body] = 0.0
                 self._push_body = -1
         self._fresh = False
+
+    @property
+    def torques(self) -> np.ndarray:
+        """Return the 8 drive torques applied over the last step [N m] (COORDS order)."""
+        return np.array(self.data.ctrl[self._act])
 
     def push(self, body: str, force3: Sequence[float], duration: float) -> None:
         """Apply the world force ``force3`` [N] at the CoM of ``body`` for ``duration`` [s].

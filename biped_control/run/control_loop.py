@@ -24,6 +24,9 @@ Blocks of Fig. 18 and their code
     * phi_j servos: one :class:`blocks.servo.PneumaticServo` per drive (six leg joints,
       psi, theta), position command ``u = phi_j + K_j``, compensating moment ``dM_j`` added to
       the valve demand; gains from :func:`biped_control.blocks.program.make_servo_params`.
+      The servo's position channel (:func:`blocks.servo.valve_demand`) acts on the reading of
+      the tick; its tachometer loop, lag and saturation are the drive's, simulated with the
+      plant (``rate_loop='drive'``, the default; blocks/servo.py says why).
     * the plant: :class:`biped_control.plant.simulation.Plant` (MuJoCo).
     * the compensating block (optional): :class:`blocks.compensation.GyroCompensation`
       (eqs. 19-30 with the gyroscope and the joint transducers) or
@@ -34,10 +37,11 @@ Blocks of Fig. 18 and their code
 Timing
     One control tick every ``control_dt`` (default 2 ms, a multiple of the plant's 1 ms step).
     At tick k (``t_k = k control_dt``): read the sensors, evaluate the programs at ``t0 + t_k``,
-    compute ``dM``, advance each servo by ``control_dt`` (its torque at the end of the interval,
-    :meth:`PneumaticServo.step`), and hold those torques over the ``control_dt / timestep``
-    physics steps (zero-order hold).  Everything is deterministic.  This is the lock-step the
-    node graph reproduces.
+    compute ``dM`` and each servo's valve demand, and hold the demands over the ``control_dt /
+    timestep`` physics steps (zero-order hold), the drives stepping at each on the rate of the
+    instant (:meth:`PneumaticServo.drive`).  With ``rate_loop='servo'`` each servo is
+    advanced by ``control_dt`` instead (:meth:`PneumaticServo.step`) and its torque held.
+    Everything is deterministic.  This is the lock-step the node graph reproduces.
 
 :func:`run` returns the recorded arrays; :func:`summarize` the figures the experiment reports
 (how long the biped walks, RMS tracking error, CoP against the ZMP law by measured contact,
@@ -57,9 +61,10 @@ import numpy as np
 
 from ..blocks.compensation import CompensationParams, GyroCompensation, TransducerCompensation
 from ..blocks.program import FunctionGenerators, KnotProgram, LoadFeedforward, make_servo_params
-from ..blocks.servo import PneumaticServo, ServoParams
+from ..blocks.servo import PneumaticServo, ServoParams, valve_demand
 from ..blocks.transducer import all_loaded, LOAD_THRESHOLD, measured_support
 from ..plant.model import BipedModel, COORDS, SIDES
+from ..params import load_limits
 from ..plant.simulation import Plant
 from ..synergy_file import Synergy
 
@@ -121,7 +126,8 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         stop_on_fall: bool = True, rigid_parallelogram: bool = True,
         torque0: str = 'loads', sensor_delay: float = 0.0,
         plant_mass_scale: float = 1.0, load_estimate: float = 0.0,
-        program_knots: float = 0.0, engage_margin: float | None = None) -> dict:
+        program_knots: float = 0.0, engage_margin: float | None = None,
+        rate_loop: str = 'drive') -> dict:
     """Run the loop of Fig. 18 for ``duration`` seconds of simulated time; return the record.
 
     ``feedforward`` switches the signal generator (``K_j = 0`` when off, at the same gains).
@@ -151,7 +157,14 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     the stability_monitor node's) is below this coefficient, as the paper has it after eq. 74:
     inside the region of Fig. 14 "the perturbations ... will be automatically compensated",
     and the compensation "should be engaged earlier" than its boundary, at the dashed line;
-    ``margin`` (N,) in the record.
+    ``margin`` (N,) in the record.  ``rate_loop`` says where the servos' tachometer loop
+    closes: ``'drive'`` (the default, as the node graph has it) at the drive, on the rate of
+    the instant, simulated with the plant at every physics step, the servos sending the
+    position channel ``kp (u - phi) + dM`` of the delayed reading
+    (:func:`biped_control.blocks.servo.valve_demand`); ``'servo'`` the whole PD law on the
+    delayed reading, as the package had it before (it has no delay margin:
+    docs/bench/delay_modes.md).  Without delay the two differ only by the rate being
+    sampled at every physics step instead of every tick.
 
     Returns a dict of arrays over the ticks: ``t`` (N,), ``q``, ``dq``, ``q_ref``, ``torques``,
     ``dM`` (N, 8), ``zmp`` (measured CoP, N x 3, NaN without support), ``zmp_ref`` (the law
@@ -164,11 +177,22 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
                          f'{compensation!r}')
     if not sensor_delay >= 0:
         raise ValueError(f'sensor_delay must be >= 0 s, got {sensor_delay}')
+    if rate_loop not in ('drive', 'servo'):
+        raise ValueError(f"rate_loop must be 'drive' or 'servo', got {rate_loop!r}")
     if torque0 not in ('loads', 'zero'):
         raise ValueError(f"torque0 must be 'loads' or 'zero', got {torque0!r}")
     bm = bm if bm is not None else BipedModel()
     syn.check_biped(bm.params, "the reference loop's model")
-    plant = Plant(bm, rigid_parallelogram=rigid_parallelogram, mass_scale=plant_mass_scale)
+    sp = list(servo_params) if servo_params is not None else \
+        make_servo_params(syn, bandwidth_hz, frontal_bandwidth_hz, inertia=inertia)
+    if len(sp) != _N8:
+        raise ValueError(f'need {_N8} servo parameter sets, got {len(sp)}')
+    bank = ServoParams(kp=np.array([p.kp for p in sp]), kd=np.array([p.kd for p in sp]),
+                       tau_a=np.array([p.tau_a for p in sp]),
+                       tau_max=np.array([p.tau_max for p in sp]))
+    at_drive = rate_loop == 'drive'
+    plant = Plant(bm, rigid_parallelogram=rigid_parallelogram, mass_scale=plant_mass_scale,
+                  drives=bank if at_drive else None)
     ratio = control_dt / plant.timestep
     n_sub = int(round(ratio))
     if n_sub < 1 or abs(ratio - n_sub) > 1e-9:
@@ -179,10 +203,6 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     if abs(d_ratio - n_delay) > 1e-6:
         raise ValueError(f'sensor_delay {sensor_delay} must be a multiple of the plant timestep '
                          f'{plant.timestep}')
-    sp = list(servo_params) if servo_params is not None else \
-        make_servo_params(syn, bandwidth_hz, frontal_bandwidth_hz, inertia=inertia)
-    if len(sp) != _N8:
-        raise ValueError(f'need {_N8} servo parameter sets, got {len(sp)}')
     fg = FunctionGenerators(syn, t0)
     period_ns = int(round(control_dt * 1e9))
     knots = None
@@ -190,16 +210,15 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         if t0 != 0.0 or load_estimate:
             raise ValueError('program_knots plays the nominal program from t0 = 0, without a '
                              'load estimate')
-        knots = KnotProgram(syn, int(round(program_knots * 1e9)), duration,
-                            ServoParams(kp=np.array([p.kp for p in sp]),
-                                        kd=np.array([p.kd for p in sp]),
-                                        tau_a=sp[0].tau_a,
-                                        tau_max=np.array([p.tau_max for p in sp])))
+        knots = KnotProgram(syn, int(round(program_knots * 1e9)), duration, bank)
     ff = LoadFeedforward(syn, t0)
     F0, _ = ff.loads(0.0)
     servos = [PneumaticServo(sp[j], torque0=F0[j] if torque0 == 'loads' else 0.0)
               for j in range(_N8)]
     plant.reset_from_synergy(syn, t0)
+    if at_drive and torque0 == 'zero':
+        plant.drives.reset(np.zeros(_N8))
+    kp, limit = [float(p.kp) for p in sp], load_limits().max_torque   # as the servo nodes
     gyro_c = GyroCompensation(syn, comp_params)
     trans_c = TransducerCompensation(syn, bm, comp_params) \
         if compensation in ('transducer', 'auto') else None
@@ -266,17 +285,21 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
             scale += a_le * (float(np.sum(forces)) / weight - scale)
         if knots is not None:       # as the graph's servos: plain floats, windows' interpolant
             u = knots.command(t, feedforward)
-            tq = np.array([servos[j].step(control_dt, u[j], float(q[j]), float(dq[j]),
-                                          float(dM[j])) for j in range(_N8)])
         else:
             K = ff.equivalent_input(t, dref, sp, scale) if feedforward else np.zeros(_N8)
-            tq = np.array([servos[j].step(control_dt, ref[j] + K[j], q[j], dq[j], dM[j])
+            u = ref + K
+        if at_drive:                # the position channel; the drives close the rate loop
+            tq = np.array([valve_demand(kp[j], float(u[j]), float(q[j]), float(dM[j]), limit)
                            for j in range(_N8)])
+        else:
+            tq = np.array([servos[j].step(control_dt, float(u[j]), float(q[j]),
+                                          float(dq[j]), float(dM[j])) for j in range(_N8)])
         q, dq, forces, _, _, pads, soles = now
         sole, R = soles[anchor]
         pos, bq = plant.base_pose()
         rec['q'][k], rec['dq'][k], rec['q_ref'][k] = q, dq, ref
-        rec['torques'][k], rec['dM'][k], rec['forces'][k] = tq, dM, forces
+        rec['torques'][k] = plant.torques if at_drive else tq
+        rec['dM'][k], rec['forces'][k] = dM, forces
         rec['zmp'][k] = plant.zmp(forces)
         rec['zmp_ref'][k] = _footprint_law(syn.zmp[i] - syn.anchor_pos[i],
                                            int(syn.contact[i, 0]), pads[3 * ka:3 * ka + 3],

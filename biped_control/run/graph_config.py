@@ -185,7 +185,7 @@ def node_plan(cfg: dict) -> list:
              {**common, 'mode': cfg['timing'],
               'control_period': cfg['control_period'], 'duration': cfg['duration'],
               'clock_every': clock_every(cfg), 'sensor_delay': cfg.get('sensor_delay', 0.0),
-              'command_publishers': len(LEG_AND_TRUNK)}),
+              'command_publishers': len(LEG_AND_TRUNK), **servo}),
             ('load_feedforward', 'LoadFeedforward', 'load_feedforward',
              {**common, **servo, **library})]
     for j in LEG_AND_TRUNK:
