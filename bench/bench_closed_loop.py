@@ -20,7 +20,8 @@ biped_control.run.control_loop.run, lock-step, deterministic; the synergy of `ba
 * ``long``: a walk of --seconds (default 600) with each compensation mode: time upright,
   heading, the centre of pressure against the ZMP law by measured contact, the ticks without
   ground force, the share of single support in which the transducer method is valid;
-* ``latency``: 60 s with sensor_delay 0.002 and 0.005 s, and at 100, 200 and 500 Hz control;
+* ``latency``: 60 s with sensor_delay 0.002 and 0.005 s, and at 100, 200 and 500 Hz control,
+  without compensation, with the transducer path (the shipped graph) and with auto;
 * ``mass``: 60 s with every segment mass of the plant 5 and 10 % above and below the model's,
   without and with the load estimate (control_loop.run's ``load_estimate``);
 * ``push``: the largest trunk push (0.1 s, sagittal +x and lateral +y, at four phases of the
@@ -66,9 +67,9 @@ def section_long(syn, seconds):
 
 
 def section_latency(syn, seconds=60.0):
-    """Walk with a sensor delay and at lower control rates (compensation auto and none)."""
+    """Walk with a sensor delay and at lower control rates (none, transducer and auto)."""
     out = {}
-    for mode in ('none', 'auto'):
+    for mode in ('none', 'transducer', 'auto'):
         for label, kw in (('delay 2 ms', {'sensor_delay': 0.002}),
                           ('delay 5 ms', {'sensor_delay': 0.005}),
                           ('100 Hz', {'control_dt': 0.01}), ('200 Hz', {'control_dt': 0.005}),

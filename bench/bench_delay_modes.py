@@ -18,16 +18,20 @@ A frozen-time linear analysis of the reference loop (control_loop.run, lock-step
 no compensation, the shipped level gait).  States are taken every 20-30 ms from a nominal
 run without delay; at each, MuJoCo's ``mjd_transitionFD`` gives the plant's one-step
 linearization (contacts and the parallelogram constraints included, as the plant simulates
-them), and the loop is closed around it exactly as control_loop.run closes it: the servo's
-PD on the reading ``sensor_delay`` old, the pressure lag integrated over the 2 ms tick, the
-torque held over two physics steps.  The lifted map over one tick has the state
+them), and the loop is closed around it exactly as control_loop.run closes it, with either
+law: the servo's whole PD on the reading ``sensor_delay`` old, the pressure lag integrated
+over the 2 ms tick, the torque held over two physics steps (``rate_loop='servo'``, the
+package before); or the shipped drives, the servo's ``kp (u - phi)`` of that reading held
+and the tachometer loop and lag of each drive at every physics step on the rate of the
+instant (``rate_loop='drive'``).  The lifted map over one tick has the state
 (plant, servo torques, the delayed readings); its largest eigenvalue modulus rho per tick
 (> 1: a growing mode) and the frequency and joints of that mode are the figures.  States
 where the plant's linearization itself is non-smooth (a contact forming within the finite
 difference; rho of the undelayed loop above 1.05) are left out and counted.
 
-Besides the shipped servos, three changes are analysed, and the closing simulations check
-whether a linear fix walks: joint-space gains from the plant's contact-constrained inertia
+For the whole PD law, three changes are analysed (before the rate loop moved to the drive),
+and the closing simulations check whether a linear fix walks, the two laws first: joint-space
+gains from the plant's contact-constrained inertia
 (an oracle, ``Kp = Mc w^2``, ``Kd = 2 zeta w Mc``), and a reflected drive inertia
 (armature) on the seven pitch drives.  Writes docs/bench/delay_modes.md (or --out).  Usage:
 
@@ -70,7 +74,7 @@ def nominal_states(syn, seconds):
         return step(self, tq, n)
     simulation.Plant.step = recording
     try:
-        control_loop.run(syn, seconds)
+        control_loop.run(syn, seconds, rate_loop='servo')   # the torques, held over the tick
     finally:
         simulation.Plant.step = step
     return states
@@ -100,34 +104,43 @@ class Linearized:
         M = np.linalg.inv(self.B[self.nv + np.array(self.dofs)] / H)
         return 0.5 * (M + M.T)
 
-    def lifted(self, kp, kd, n_delay) -> np.ndarray:
+    def lifted(self, kp, kd, n_delay, at_drive=False) -> np.ndarray:
         """Return the map over one tick of (plant state, servo torques, readings 1..n_delay old).
 
-        ``kp``, ``kd``: (8,) per-drive gains or (8, 8) matrices; the demand is
-        ``-kp y_q - kd y_dq`` on the reading ``n_delay`` physics steps old.
+        ``kp``, ``kd``: (8,) per-drive gains or (8, 8) matrices.  With ``at_drive`` False (the
+        whole PD law in the servo, control_loop.run's ``rate_loop='servo'``) the demand is
+        ``-kp y_q - kd y_dq`` on the reading ``n_delay`` physics steps old, lagged over the
+        tick and the torque held; with ``at_drive`` (the shipped drives) the servo's demand
+        ``-kp y_q`` of that reading is held, and at every physics step the drive lags
+        ``demand - kd dq`` on the rate of that instant.
         """
         nx, ny = self.A.shape[0], 16
         nz = nx + 8 + ny * n_delay
-        decay = math.exp(-DT / TAU_A)
         kp, kd = (np.diag(g) if np.ndim(g) == 1 else g for g in (kp, kd))
         Z = np.eye(nz)
         X, tau = Z[:nx], Z[nx:nx + 8]
         seq = [self.C @ X] + [Z[nx + 8 + ny * i:nx + 8 + ny * (i + 1)] for i in range(n_delay)]
         y = seq[n_delay]
-        cmd = -kp @ y[:8] - kd @ y[8:]
-        tau = cmd + (tau - cmd) * decay
+        if at_drive:
+            demand, decay = -kp @ y[:8], math.exp(-H / TAU_A)
+        else:
+            cmd = -kp @ y[:8] - kd @ y[8:]
+            tau = cmd + (tau - cmd) * math.exp(-DT / TAU_A)
         for _ in range(int(round(DT / H))):
+            if at_drive:
+                cmd = demand - kd @ (self.C @ X)[8:]
+                tau = cmd + (tau - cmd) * decay
             X = self.A @ X + self.B @ tau
             seq = [self.C @ X] + seq
         return np.vstack([X, tau] + seq[1:1 + n_delay])
 
 
-def worst_mode(lins, gains, n_delay):
+def worst_mode(lins, gains, n_delay, at_drive=False):
     """Return (rho, Hz, the 3 joints that move most) of the worst mode over the states."""
     best = (0.0, 0.0, ())
     for lin in lins:
         kp, kd = gains(lin)
-        w, v = np.linalg.eig(lin.lifted(kp, kd, n_delay))
+        w, v = np.linalg.eig(lin.lifted(kp, kd, n_delay, at_drive))
         k = int(np.argmax(np.abs(w)))
         if abs(w[k]) > best[0]:
             vel = np.abs(v[[lin.nv + d for d in lin.dofs], k])
@@ -165,7 +178,8 @@ def simulate_armature(syn, arm, scale, zeta_scale, delay, seconds):
           for j, p in enumerate(program.make_servo_params(syn))]
     simulation.Plant.__init__, program.LoadFeedforward.loads = plant_init, arm_loads
     try:
-        res = control_loop.run(syn, seconds, servo_params=sp, sensor_delay=delay)
+        res = control_loop.run(syn, seconds, servo_params=sp, sensor_delay=delay,
+                               rate_loop='servo')
     finally:
         simulation.Plant.__init__, program.LoadFeedforward.loads = init, loads
     return res
@@ -249,12 +263,22 @@ def main() -> None:
              'modulus of the loop over one 2 ms tick (> 1: the mode grows by that factor per '
              'tick; the toppling of the biped itself is about 1.01), with the frequency of '
              'that mode and the three drives that move most in it.', '',
-             '## The shipped servos (6 Hz on the geometric-mean inertia, zeta 0.8)', '',
-             '| sensor delay | rho | Hz | drives |', '|---|---|---|---|']
+             '## The servo gains (6 Hz on the geometric-mean inertia, zeta 0.8), two laws', '',
+             'The whole PD law on the delayed reading (`rate_loop=\'servo\'`, the package '
+             'before) against the shipped drives, whose tachometer loop acts on the rate of the '
+             'instant at every physics step, the servo sending `kp (u - phi) + dM` of the '
+             'delayed reading (`rate_loop=\'drive\'`, blocks/servo.py).', '',
+             '| sensor delay | whole PD delayed: rho | Hz | drives | rate loop at the drive: '
+             'rho | Hz | drives |', '|---|---|---|---|---|---|---|']
     for nd in (0, 1, 2, 5):
-        r, f, top = worst_mode(lins, lambda _: (kp0, kd0), nd)
-        lines.append(f'| {nd} ms | {r:.3f} | {f:.0f} | {", ".join(top)} |')
-    lines += ['', 'The growing modes with 2 ms of delay, one state of left single support '
+        cells = []
+        for at_drive in (False, True):
+            r, f, top = worst_mode(lins, lambda _: (kp0, kd0), nd, at_drive)
+            cells.append(f'{r:.3f} | {f:.0f} | {", ".join(top)}')
+        lines.append(f'| {nd} ms | ' + ' | '.join(cells) + ' |')
+        print(lines[-1], flush=True)
+    lines += ['', 'The growing modes of the whole PD law with 2 ms of delay, one state of left '
+              'single support '
               f'(t = {ticks[4] * DT:.2f} s):', '', '| rho | Hz | drives |', '|---|---|---|']
     lin = lins[4]
     w, v = np.linalg.eig(lin.lifted(kp0, kd0, 2))
@@ -293,6 +317,16 @@ def main() -> None:
     if not args.no_sim:
         lines += ['', '## Do the linear fixes walk? (the reference loop, 10 s)', '',
                   '| change | no delay | 5 ms |', '|---|---|---|']
+        for name, law in (('whole PD law delayed (rate_loop=servo)', 'servo'),
+                          ('shipped: rate loop at the drive', 'drive')):
+            cells = []
+            for delay in (0.0, 0.005):
+                s = control_loop.summarize(control_loop.run(syn, 10.0, sensor_delay=delay,
+                                                            rate_loop=law), settle=0.5)
+                cells.append(f'falls at {s["walked_s"]:.2f} s' if s['fallen'] else
+                             f'walks, CoP median {100 * s["cop_err_median_m"]:.1f} cm')
+            lines.append(f'| {name} | ' + ' | '.join(cells) + ' |')
+            print(lines[-1], flush=True)
         cells = []
         for delay in (0.0, 0.005):
             t_fall, first = simulate_oracle(syn, 6.0, 1.2, delay, 10.0)

@@ -5,8 +5,9 @@ graph:
   timing: lockstep          # lockstep: the plant steps when all 8 servo commands arrived; realtime
   control_period: 0.002     # s, one control tick (an integer number of physics steps)
   sensor_delay: 0.0         # s (whole physics steps): the servos and the feedback blocks see
-                            # the sensors this much late (the walk has no margin for it yet:
-                            # docs/bench/closed_loop.md)
+                            # the sensors this much late; the drives' tachometer loops act
+                            # on the rate of the instant (it walks with 0.005: docs/benchmarks.md,
+                            # "The delay margin")
   clock_period: 0.02        # s between /clock messages (at most one per tick): only the program
                             # publishers run on sim time, and they need it at their publish period
   duration: 10.0            # s of sim time to walk

@@ -183,19 +183,40 @@ def test_sensor_delay_feeds_older_readings(bm, syn):
 
 
 def test_the_level_gait_walks_a_minute_with_the_whole_fig18(syn):
-    """Lock-step, feedforward and the transducer path of the compensating block: 60 s upright.
+    """Lock-step, feedforward, the transducer path, 5 ms of sensor delay: 60 s upright.
 
-    (The shipped configuration, config/graph.yaml.)  Measured contact: at most 5 of the
-    30000 ticks without ground force (the measured run has none); the centre of pressure
-    within 2.5 cm of the ZMP law (median) in single support; the transducer path acts; the
-    heading stays within 5 deg.
+    (The shipped configuration, config/graph.yaml, with the delay of the issue's must-hold.)
+    Measured contact: at most 5 of the 30000 ticks without ground force (the measured run
+    has none); the centre of pressure within 2.5 cm of the ZMP law (median) in single
+    support; the transducer path acts; the heading stays within 5 deg.
     """
-    s = cl.summarize(cl.run(syn, 60.0, compensation='transducer'))
+    s = cl.summarize(cl.run(syn, 60.0, compensation='transducer', sensor_delay=0.005))
     assert not s['fallen'] and s['walked_s'] == 60.0
     assert s['no_force_ticks'] <= 5
     assert s['cop_err_median_m'] < 0.025, s
     assert s['path_share']['transducer'] > 0.05
     assert abs(s['heading_deg']) < 5.0 and s['distance_m'] > 40.0
+
+
+@pytest.mark.parametrize('hz', [100, 200])
+def test_slower_control_rates_walk(syn, hz):
+    """At 100 and 200 Hz control (the drives' rate loops still at every physics step): 10 s."""
+    s = cl.summarize(cl.run(syn, 10.0, control_dt=1.0 / hz))
+    assert not s['fallen'] and s['no_force_ticks'] == 0
+    assert s['rms_all_deg'] < 1.0, s
+
+
+def test_the_rate_loop_at_the_drive_is_what_carries_a_delay(syn):
+    """The whole PD law on a reading 2 ms old falls within a second; at the drive it walks.
+
+    (The frozen-time analysis of why: bench/bench_delay_modes.py.)
+    """
+    old = cl.run(syn, 2.0, sensor_delay=0.002, rate_loop='servo')
+    new = cl.run(syn, 2.0, sensor_delay=0.002)
+    assert old['fallen'] and old['t_fall'] < 1.0
+    assert not new['fallen']
+    with pytest.raises(ValueError, match='rate_loop'):
+        cl.run(syn, 0.01, rate_loop='valve')
 
 
 def test_the_load_estimate_carries_a_lighter_plant(syn):

@@ -130,6 +130,20 @@ def test_ten_seconds_upright_and_on_the_program(level_file, tmp_path):
     assert z['median'] < 0.05 and z['p95'] < 0.2, z
 
 
+def test_the_whole_fig18_at_200_hz_with_5_ms_of_delay(level_file, tmp_path):
+    """The shipped graph (transducer block, compensator) at 200 Hz, sensors 5 ms late: 5 s.
+
+    (60 s of each, and of 500 Hz with 5 ms: docs/benchmarks.md, "The delay margin".)
+    """
+    cfg = _cfg(level_file, tmp_path, duration=5.0, control_period=0.005, sensor_delay=0.005)
+    assert cfg['compensation'] == 'transducer'
+    res, run = _run(cfg, tmp_path / 'bag')
+    assert res['ticks'] == 1000 and not res['fallen'] and res['rejected_messages'] == 0
+    rms = tracking(run, Synergy.load(level_file))['rms_deg']
+    assert np.all(rms < 2.5), rms
+    assert run['base'][-1, 0] - run['base'][0, 0] > 2.5
+
+
 def test_two_runs_give_identical_trajectories(level_file, tmp_path):
     """Lock-step makes the graph deterministic: two 1 s runs record the same joint states."""
     _, a = _run(_cfg(level_file, tmp_path, duration=1.0), tmp_path / 'a')
