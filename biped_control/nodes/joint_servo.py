@@ -77,6 +77,7 @@ MIN_GAP_NS = 100_000_000          # at least 0.1 s: a control_period set too sma
 RESYNC = 5
 _N8 = len(COORDS)
 _COORD_SET = frozenset(COORDS)
+_COORD_LIST = list(COORDS)
 #: Program windows a servo holds per stream (the newest that covers a tick is used).
 WINDOWS = 4
 
@@ -225,13 +226,18 @@ class JointServo(BipedNode):
 
     def on_compensation(self, msg: JointState) -> None:
         """Keep the newest compensating moment of this drive (and, synced, by its tick)."""
-        names = list(msg.name)
-        if len(msg.effort) != len(names) or self.joint not in names \
-                or len(set(names)) != len(names) or not _COORD_SET.issuperset(names):
-            return self.reject('compensation: names (drives, each once) and efforts do not '
-                               'match')
-        v = msg.effort[names.index(self.joint)]
-        if not bounded(msg.effort, VALUE_LIMIT):       # any drive's: a corrupt message
+        names = msg.name
+        effort = msg.effort
+        if names == _COORD_LIST and len(effort) == _N8:     # the compensator's message
+            v = effort[self.k]
+        else:
+            names = list(names)
+            if len(effort) != len(names) or self.joint not in names \
+                    or len(set(names)) != len(names) or not _COORD_SET.issuperset(names):
+                return self.reject('compensation: names (drives, each once) and efforts do '
+                                   'not match')
+            v = effort[names.index(self.joint)]
+        if not bounded(effort, VALUE_LIMIT):           # any drive's: a corrupt message
             return self.reject('compensation: NaN, inf or implausible dM')
         ns = valid_stamp_ns(msg.header.stamp)
         if ns is None:
@@ -246,7 +252,7 @@ class JointServo(BipedNode):
         self.dM = v
         waiting = self.join.waiting_for(ns)
         if waiting is not None:
-            self.on_state(waiting)
+            self._answer(ns, *waiting)       # the parked tick, checked when it came
 
     def _synced(self) -> bool:
         return self.p['sync_compensation'] and self.p['use_compensation']
@@ -295,23 +301,35 @@ class JointServo(BipedNode):
         (ProgramWindow.value, valve_demand) and one reused output message.
         """
         names = msg.name
+        position, velocity = msg.position, msg.velocity
         n = len(names)
-        if n != _N8 or len(msg.position) != n or len(msg.velocity) != n \
-                or not _COORD_SET.issuperset(names):
+        if n != _N8 or len(position) != n or len(velocity) != n:
             return self.reject('joint_states: names (the 8 drives), positions and velocities '
                                'do not match')
-        i = names.index(self.joint)
-        phi, dphi = msg.position[i], msg.velocity[i]
-        if not (bounded(msg.position, POSITION_LIMIT) and bounded(msg.velocity, RATE_LIMIT)) \
-                or names.count(self.joint) != 1:        # the whole state: one corrupt tick
+        if names == _COORD_LIST:                        # the plant's order: each drive once
+            i = self.k
+        else:
+            if not _COORD_SET.issuperset(names):
+                return self.reject('joint_states: names (the 8 drives), positions and '
+                                   'velocities do not match')
+            if names.count(self.joint) != 1:
+                return self.reject('joint_states: NaN, inf, implausible angles or rates, or '
+                                   'the drive named twice')
+            i = names.index(self.joint)
+        phi, dphi = position[i], velocity[i]
+        if not (bounded(position, POSITION_LIMIT) and bounded(velocity, RATE_LIMIT)):
             return self.reject('joint_states: NaN, inf, implausible angles or rates, or the '
-                               'drive named twice')
+                               'drive named twice')     # the whole state: one corrupt tick
         stamp = msg.header.stamp
         ns = valid_stamp_ns(stamp)
         if ns is None:
             return self.reject('joint_states: stamp before 0 or nanosec >= 1e9')
         if not self._sequence(ns, phi, dphi):
             return
+        self._answer(ns, stamp, phi, dphi)
+
+    def _answer(self, ns: int, stamp, phi: float, dphi: float) -> None:
+        """Answer tick ``ns`` (checked and in sequence), or park it until its dM is in."""
         self.ns_seen = ns
         t = ns / 1e9
         program = self.programs.covering(t)
@@ -321,7 +339,7 @@ class JointServo(BipedNode):
         dM = self.dM if self.p['use_compensation'] else 0.0
         if self._synced():
             if not self.join.has(ns, ('dM',)):
-                self.join.wait(ns, msg)             # answered when its dM arrives
+                self.join.wait(ns, (stamp, phi, dphi))   # answered when its dM arrives
                 return
             dM, = self.join.take(ns, ('dM',))
         u = program.value(t)
