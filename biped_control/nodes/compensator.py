@@ -130,7 +130,11 @@ class CompensatorNode(BipedNode):
                              transducer_ticks=0, zero_ticks=0, late_states=0, early_states=0,
                              resyncs=0, conflicting_inputs=0, dropped_future=0)
         self.pub = self.create_publisher(JointState, 'compensation', QOS_CONTROL)
-        self.create_subscription(Imu, 'imu', self.on_imu, QOS_CONTROL)
+        # imu only while a path that reads it can run: the plant publishes (and reads) its
+        # IMU only for a subscriber, so the transducer path costs no imu message per tick
+        self.sub_imu = None
+        self._subscribe_imu()
+        self.add_post_set_parameters_callback(lambda _: self._subscribe_imu())
         self.create_subscription(JointState, 'transducer_feedback', self.on_feedback,
                                  QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
@@ -140,6 +144,11 @@ class CompensatorNode(BipedNode):
             'ticks': self.ticks, 'path': self.path, 'mode': self.p['mode'],
             'switch_time': self.switch_time,
             'max_abs_dM': f'{float(np.max(np.abs(self.dM))):.6g}'}))
+
+    def _subscribe_imu(self) -> None:
+        """Subscribe ``imu`` once the mode is one that reads it (gyro, auto); kept then."""
+        if self.sub_imu is None and self.p['mode'] in ('gyro', 'auto'):
+            self.sub_imu = self.create_subscription(Imu, 'imu', self.on_imu, QOS_CONTROL)
 
     def on_imu(self, msg: Imu) -> None:
         """Keep the newest gyro rate and trunk orientation."""
