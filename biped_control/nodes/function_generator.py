@@ -84,10 +84,12 @@ class FunctionGenerator(BipedNode):
         msg.header.stamp = stamp_msg(int(ns[0]))
         msg.header.frame_id = ''
         msg.joint_names = [self.p['joint']]
-        msg.points = [JointTrajectoryPoint(positions=[float(q[k])], velocities=[float(dq[k])],
-                                           accelerations=[float(ddq[k])],
-                                           time_from_start=ns_duration(int(ns[k] - ns[0])))
-                      for k in range(n)]
+        msg.points = points = []
+        for a, v, c, d in zip(q.tolist(), dq.tolist(), ddq.tolist(), (ns - ns[0]).tolist()):
+            pt = JointTrajectoryPoint()
+            pt.positions, pt.velocities, pt.accelerations = (a,), (v,), (c,)
+            pt.time_from_start = ns_duration(d)
+            points.append(pt)
         return msg
 
     def publish_window(self, now_ns: int | None = None) -> None:

@@ -89,6 +89,17 @@ class LoadFeedforward(BipedNode):
         """
         n = len(t_clock)
         K, F, valid = np.zeros((n, 8)), np.zeros((n, 8)), np.ones((n, 8), dtype=bool)
+        parts = [self.schedule.parts(float(t)) for t in t_clock]
+        if parts and all(len(p) == 1 and p[0][0] is parts[0][0][0] for p in parts):
+            # one synergy over the whole window (no blend): every point at once; the same
+            # elementwise arithmetic as point by point, so the same bits
+            syn = parts[0][0][0]
+            k, f, v = self.inputs(np.array([p[0][1] for p in parts]), syn)
+            w = np.array([p[0][2] for p in parts])[:, None]
+            K += w * k
+            F += w * f
+            valid &= v
+            return K, F, valid
         for i, t in enumerate(t_clock):
             for syn, tau, w in self.schedule.parts(float(t)):
                 k, f, v = self.inputs(np.array([tau]), syn)
@@ -110,10 +121,12 @@ class LoadFeedforward(BipedNode):
         msg = JointTrajectory()
         msg.header.stamp = stamp_msg(int(ns[0]))
         msg.joint_names = list(COORDS)
-        msg.points = [JointTrajectoryPoint(positions=K[k].tolist(), velocities=dK[k].tolist(),
-                                           effort=F[k].tolist(),
-                                           time_from_start=ns_duration(int(ns[k] - ns[0])))
-                      for k in range(len(ns))]
+        msg.points = points = []
+        for k, v, f, d in zip(K.tolist(), dK.tolist(), F.tolist(), (ns - ns[0]).tolist()):
+            pt = JointTrajectoryPoint()
+            pt.positions, pt.velocities, pt.effort = k, v, f
+            pt.time_from_start = ns_duration(d)
+            points.append(pt)
         return msg
 
     def publish_window(self, now_ns: int | None = None) -> None:
