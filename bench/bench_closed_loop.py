@@ -23,7 +23,7 @@ biped_control.run.control_loop.run, lock-step, deterministic; the synergy of `ba
 * ``latency``: 60 s with sensor_delay 0.002 and 0.005 s, and at 100, 200 and 500 Hz control,
   without compensation, with the transducer path (the shipped graph) and with auto;
 * ``mass``: 60 s with every segment mass of the plant 5 and 10 % above and below the model's,
-  without and with the load estimate (control_loop.run's ``load_estimate``);
+  without and with the load estimate (control_loop.run's ``load_estimate``, 0.3 s);
 * ``push``: the largest trunk push (0.1 s, sagittal +x and lateral +y, at four phases of the
   step) survived for 3 s, by bisection, with each compensation mode.
 
@@ -84,7 +84,7 @@ def section_mass(syn, seconds=60.0):
     """Walk with the plant's masses off the model's, without and with the load estimate."""
     out = {}
     for mode in ('none', 'transducer'):
-        for le in (0.0, 1.0):
+        for le in (0.0, 0.3):
             for scale in (0.9, 0.95, 1.05, 1.1):
                 f = figures(cl.run(syn, seconds, compensation=mode, plant_mass_scale=scale,
                                    load_estimate=le))

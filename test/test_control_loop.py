@@ -220,15 +220,40 @@ def test_the_rate_loop_at_the_drive_is_what_carries_a_delay(syn):
 
 
 def test_the_load_estimate_carries_a_lighter_plant(syn):
-    """Plant masses 5 % below the model's: the load estimate keeps the biped walking.
+    """Plant masses 10 % below the model's: the load estimate keeps the biped walking.
 
     K_j of the model's loads topples it within 10 s; with the load estimate (the transducers'
-    mean force over the model's weight) it walks.
+    total over the vertical force the synergy plans at the same phase, 0.3 s) it walks, and
+    the estimate settles at the plant's scale.
     """
-    off = cl.run(syn, 10.0, plant_mass_scale=0.95)
-    on = cl.run(syn, 10.0, plant_mass_scale=0.95, load_estimate=1.0)
+    off = cl.run(syn, 10.0, plant_mass_scale=0.9)
+    on = cl.run(syn, 10.0, plant_mass_scale=0.9, load_estimate=0.3)
     assert off['fallen'] and not on['fallen']
-    assert abs(on['load_scale'][-1] - 0.95) < 0.03
+    assert abs(np.median(on['load_scale'][-1000:]) - 0.9) < 0.02
+
+
+def test_the_planned_vertical_force_is_the_plants_own_on_the_program(syn, bm):
+    """The estimator's reference against the simulated plant held on the program.
+
+    At the reset onto the synergy (phase 0.3 T, single support) the plant's pads carry the
+    planned vertical ground force (Plant.reset_from_synergy settles onto it), so the first
+    reading gives a ratio of 1; on a plant 10 % lighter the planned force is 10 % above.
+    """
+    from biped_control.blocks.load_estimate import LoadEstimator, planned_vertical_force
+    from biped_control.plant.simulation import Plant
+    planned = planned_vertical_force(syn, bm)
+    weight = bm.total_mass * 9.81
+    assert 0.5 * weight < np.min(planned) and np.max(planned) < 3.0 * weight
+    assert abs(np.mean(planned) / weight - 1.0) < 0.02     # the vertical momentum is periodic
+    t = 0.3 * syn.period
+    plant = Plant(bm)
+    info = plant.reset_from_synergy(syn, t)
+    est = LoadEstimator(syn, bm, 0.1, planned=planned)
+    assert est.planned_at(t) == pytest.approx(info['ground_force'][2], rel=2e-3)  # the sample
+    assert float(np.sum(plant.transducer_forces())) == pytest.approx(est.planned_at(t),
+                                                                       rel=0.02)
+    with pytest.raises(ValueError):
+        LoadEstimator(syn, bm, 0.0, planned=planned)
 
 
 def test_engage_margin_gates_the_compensating_block(syn):

@@ -60,6 +60,7 @@ from typing import Sequence
 import numpy as np
 
 from ..blocks.compensation import CompensationParams, GyroCompensation, TransducerCompensation
+from ..blocks.load_estimate import LoadEstimator
 from ..blocks.program import FunctionGenerators, KnotProgram, LoadFeedforward, make_servo_params
 from ..blocks.servo import PneumaticServo, ServoParams, valve_demand
 from ..blocks.transducer import all_loaded, LOAD_THRESHOLD, measured_support
@@ -148,11 +149,11 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     (points - 1)``, :class:`biped_control.blocks.program.KnotProgram`), with the clock in
     integer ns; the loop then reproduces the composed lock-step graph tick for tick (t0 = 0,
     no load estimate).  ``load_estimate`` (seconds; 0: off) estimates the loads from the
-    transducers: over a stride the mean vertical ground force is the weight (the vertical
-    momentum is periodic), so its ratio to the model's weight, low-passed with this time
-    constant, scales every F_Lj of K_j.  Every inverse-dynamics load scales with a uniform
-    mass error, so this corrects one exactly once the estimate has settled (``load_scale`` in
-    the record).  ``engage_margin`` (None: always engaged) engages the compensating block only
+    transducers: the ratio of their total to the vertical ground force the synergy plans at
+    the same phase, low-passed with this time constant
+    (:class:`biped_control.blocks.load_estimate.LoadEstimator`), scales every F_Lj of K_j.
+    Every inverse-dynamics load scales with a uniform mass error, so this corrects one once
+    the estimate has settled (``load_scale`` in the record).  ``engage_margin`` (None: always engaged) engages the compensating block only
     while the stability margin of the measured state (blocks.margin.MarginMonitor, eqs. 72-74,
     the stability_monitor node's) is below this coefficient, as the paper has it after eq. 74:
     inside the region of Fig. 14 "the perturbations ... will be automatically compensated",
@@ -227,9 +228,8 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     if engage_margin is not None:
         from ..blocks.margin import MarginMonitor
         monitor = MarginMonitor(syn, bm)
-    weight = bm.total_mass * -float(bm.model.opt.gravity[2])
     scale = 1.0
-    a_le = 1.0 - math.exp(-control_dt / load_estimate) if load_estimate > 0.0 else 0.0
+    estimator = LoadEstimator(syn, bm, load_estimate) if load_estimate > 0.0 else None
     td = bm.params.transducers
     pushes = sorted([push] if isinstance(push, Push) else list(push or ()), key=lambda p: p.t)
     N = int(round(duration / control_dt))
@@ -279,10 +279,8 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         else:
             dM = np.zeros(_N8)
             path = 'none'
-        if a_le:
-            # the load estimate: the mean vertical ground force is the weight (the vertical
-            # momentum is periodic), so its ratio to the model's weight scales every F_Lj
-            scale += a_le * (float(np.sum(forces)) / weight - scale)
+        if estimator is not None:   # the transducers' total against the planned force
+            scale = estimator.update(t_abs, float(np.sum(forces)), control_dt)
         if knots is not None:       # as the graph's servos: plain floats, windows' interpolant
             u = knots.command(t, feedforward)
         else:
