@@ -8,6 +8,11 @@ graph:
                             # the sensors this much late; the drives' tachometer loops act
                             # on the rate of the instant (it walks with 0.005: docs/benchmarks.md,
                             # "The delay margin")
+  load_estimate: 0.0        # s: the time constant of the load estimate that scales K_j's loads
+                            # by the transducers' total over the planned ground force (0: off;
+                            # 0.3 carries plant_mass_scale 0.9-1.1: docs/benchmarks.md)
+  plant_mass_scale: 1.0     # every mass and inertia of the simulated biped times this (a model
+                            # error: the synergy and K_j keep the model's)
   clock_period: 0.02        # s between /clock messages (at most one per tick): only the program
                             # publishers run on sim time, and they need it at their publish period
   duration: 10.0            # s of sim time to walk

@@ -250,8 +250,8 @@ def test_the_planned_vertical_force_is_the_plants_own_on_the_program(syn, bm):
     info = plant.reset_from_synergy(syn, t)
     est = LoadEstimator(syn, bm, 0.1, planned=planned)
     assert est.planned_at(t) == pytest.approx(info['ground_force'][2], rel=2e-3)  # the sample
-    assert float(np.sum(plant.transducer_forces())) == pytest.approx(est.planned_at(t),
-                                                                       rel=0.02)
+    total = float(np.sum(plant.transducer_forces()))
+    assert total == pytest.approx(est.planned_at(t), rel=0.02)
     with pytest.raises(ValueError):
         LoadEstimator(syn, bm, 0.0, planned=planned)
 

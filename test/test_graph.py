@@ -144,6 +144,17 @@ def test_the_whole_fig18_at_200_hz_with_5_ms_of_delay(level_file, tmp_path):
     assert run['base'][-1, 0] - run['base'][0, 0] > 2.5
 
 
+def test_a_lighter_plant_walks_with_the_load_estimate(level_file, tmp_path):
+    """plant_mass_scale 0.9: K_j of the model's loads topples it; the load estimate carries it.
+
+    (60 s of each, ±5 and ±10 %: docs/bench/closed_loop.md, the reference loop.)
+    """
+    cfg = dict(duration=5.0, plant_mass_scale=0.9, bag=False)
+    off = run_composed(_cfg(level_file, tmp_path, **cfg), log=lambda *a: None)
+    on = run_composed(_cfg(level_file, tmp_path, load_estimate=0.3, **cfg), log=lambda *a: None)
+    assert off['fallen'] and not on['fallen'] and on['rejected_messages'] == 0
+
+
 def test_two_runs_give_identical_trajectories(level_file, tmp_path):
     """Lock-step makes the graph deterministic: two 1 s runs record the same joint states."""
     _, a = _run(_cfg(level_file, tmp_path, duration=1.0), tmp_path / 'a')

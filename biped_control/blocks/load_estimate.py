@@ -58,6 +58,13 @@ def planned_vertical_force(syn: Synergy, bm: BipedModel) -> np.ndarray:
     return out
 
 
+def planned_at(syn: Synergy, planned: np.ndarray, t_gait: float) -> float:
+    """Return ``planned`` (n,) of ``syn``'s samples at phase ``t_gait`` (periodic, held)."""
+    u = float(t_gait) % syn.period
+    i = max(int(np.searchsorted(syn.t, u, side='right')) - 1, 0)
+    return float(planned[i])
+
+
 class LoadEstimator:
     """The low-passed ratio of the measured to the planned vertical ground force.
 
@@ -79,15 +86,15 @@ class LoadEstimator:
 
     def planned_at(self, t_gait: float) -> float:
         """Return the planned vertical force [N] at phase ``t_gait`` (sample and hold)."""
-        syn = self.syn
-        u = float(t_gait) % syn.period
-        i = max(int(np.searchsorted(syn.t, u, side='right')) - 1, 0)
-        return float(self.planned[i])
+        return planned_at(self.syn, self.planned, t_gait)
 
     def update(self, t_gait: float, total: float, dt: float) -> float:
-        """Fold in one reading; return the estimate."""
-        ref = self.planned_at(t_gait)
-        if ref >= self.floor and math.isfinite(total) and dt > 0:
+        """Fold in one reading at phase ``t_gait``; return the estimate."""
+        return self.fold(self.planned_at(t_gait), total, dt)
+
+    def fold(self, planned: float, total: float, dt: float) -> float:
+        """Fold in one reading against the planned force ``planned`` [N]; return the estimate."""
+        if planned >= self.floor and math.isfinite(total) and dt > 0:
             a = 1.0 - math.exp(-dt / self.tc)
-            self.scale += a * (total / ref - self.scale)
+            self.scale += a * (total / planned - self.scale)
         return self.scale

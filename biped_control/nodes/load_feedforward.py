@@ -26,23 +26,38 @@ Topic: ``feedforward`` (trajectory_msgs/JointTrajectory, QOS_PROGRAM): joint_nam
 drives (model.COORDS); per point, positions = K_j [rad], velocities = K_j' [rad/s] (by
 differences), effort = F_Lj [N m]; published for a window ahead of the clock, driven by
 ``/clock`` as the function generators are (programs.ProgramClock).
+
+With ``load_estimate`` (a time constant in s; 0: off) the node also subscribes
+``foot_forces`` and scales every F_Lj by the load estimate: the ratio of the transducers'
+total to the vertical ground force the synergy plans at that phase, low-passed
+(biped_control.blocks.load_estimate.LoadEstimator).  Each window carries the estimate of its
+publication, so K_j follows a model error within about a publish period plus the time
+constant.  Bad foot_forces messages are rejected and counted.
 """
 
 from __future__ import annotations
 
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..plant.model import COORDS
+from ..blocks.load_estimate import LoadEstimator, planned_at, planned_vertical_force
 from ..blocks.program import LoadProgram
+from ..plant.model import BipedModel
 from ..blocks.servo import equivalent_input
-from .common import BipedNode, load_synergy, QOS_CONTROL, QOS_PROGRAM, run_node, stamp_msg
+from .common import (BipedNode, check_foot_forces, load_synergy, ParameterSpec, QOS_CONTROL,
+                     QOS_PROGRAM, run_node, stamp_msg, stamp_ns)
 from .programs import (grid_start, knots_ns, make_schedule, ns_duration, PROGRAM_PARAMS,
                        ProgramClock, SERVO_PARAMS, servo_bank, switch_to, window_rule)
 
 
-PARAMS = PROGRAM_PARAMS + SERVO_PARAMS
+PARAMS = PROGRAM_PARAMS + SERVO_PARAMS + (
+    ParameterSpec('load_estimate', 0.0, 'time constant (s) of the load estimate from '
+                  'foot_forces that scales F_Lj (0: off, the model\'s loads)', lo=0.0, hi=10.0,
+                  read_only=True),
+)
 
 
 class LoadFeedforward(BipedNode):
@@ -65,11 +80,41 @@ class LoadFeedforward(BipedNode):
         self.create_subscription(Vector3Stamped, 'gait_command', lambda m: switch_to(self, m),
                                  QOS_CONTROL)
         self.saturated = 0
+        self.scale = 1.0                 # the load estimate (1: the model's loads)
+        self.estimator = None
+        if self.p['load_estimate'] > 0.0:
+            bm = BipedModel()
+            self._planned = {}
+            self.estimator = LoadEstimator(self.synergy, bm, self.p['load_estimate'],
+                                           planned=self.planned(self.synergy, bm))
+            self._bm, self._ns_forces = bm, None
+            self.create_subscription(JointState, 'foot_forces', self.on_forces, QOS_CONTROL)
         self.program_clock = ProgramClock(self)
         self.program_clock.publish()   # at once: a lock-step plant waits for the first program
         self.create_timer(1.0, lambda: self.publish_diagnostics(
             values={'windows_with_saturation': self.saturated,
-                    'switch_time': self.switch_time}))
+                    'switch_time': self.switch_time, 'load_scale': f'{self.scale:.4f}'}))
+
+    def planned(self, syn, bm=None) -> np.ndarray:
+        """Return (cached) the vertical ground force [N] ``syn`` plans at its samples."""
+        key = id(syn)
+        if key not in self._planned:
+            self._planned[key] = planned_vertical_force(syn, bm or self._bm)
+        return self._planned[key]
+
+    def on_forces(self, msg: JointState) -> None:
+        """Fold one tick's pad forces into the load estimate (the schedule's planned force)."""
+        forces = check_foot_forces(msg)
+        if isinstance(forces, str):
+            return self.reject(forces)
+        ns = stamp_ns(msg.header.stamp)
+        if self._ns_forces is not None and ns <= self._ns_forces:
+            return                                  # a re-published or an old tick
+        dt = (ns - self._ns_forces) / 1e9 if self._ns_forces is not None else 0.0
+        self._ns_forces = ns
+        ref = sum(w * planned_at(syn, self.planned(syn), tau)
+                  for syn, tau, w in self.schedule.parts(ns / 1e9))
+        self.scale = self.estimator.fold(ref, float(np.sum(forces)), dt)
 
     def inputs(self, t_gait: np.ndarray, syn=None) -> tuple:
         """Return (K (n, 8), F_L (n, 8), valid (n, 8)) at gait times t_gait of ``syn``."""
@@ -78,6 +123,8 @@ class LoadFeedforward(BipedNode):
             F, dF = self.loads.at(t_gait)
         else:
             F, dF = self._programs.setdefault(id(syn), LoadProgram(syn)).at(t_gait)
+        if self.scale != 1.0:
+            F, dF = self.scale * F, self.scale * dF
         dphi = syn.evaluate(t_gait, 1)
         K, valid = equivalent_input(F, dF, np.zeros_like(dphi), dphi, self.servo)
         return K, F, valid

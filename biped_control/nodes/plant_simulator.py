@@ -117,6 +117,9 @@ PARAMS = (
     ParameterSpec('start_push_publishers', 0, 'publish the first tick only once push has this '
                   'many publishers (a scenario that will send one)', lo=0, hi=1000,
                   read_only=True),
+    ParameterSpec('mass_scale', 1.0, 'every mass and inertia of the simulated biped times '
+                  'this (a model error: the synergy and K_j keep the model\'s)', lo=0.5, hi=2.0,
+                  read_only=True),
     ParameterSpec('sensor_delay', 0.0, 'seconds (a multiple of the model timestep) by which '
                   'joint_states, foot_forces and imu lag the plant: what the servos and the '
                   'feedback blocks see is that old (deterministic in lock-step)',
@@ -152,7 +155,8 @@ class PlantSimulator(BipedNode):
             raise ValueError('parameter synergy_file is required')
         self.synergy = load_synergy(self.p['synergy_file'])
         self.synergy.check_biped(self.bm.params, "the plant's model")
-        self.plant = Plant(self.bm, drives=servo_bank(self, self.synergy))
+        self.plant = Plant(self.bm, drives=servo_bank(self, self.synergy),
+                           mass_scale=self.p['mass_scale'])
         ts = self.plant.timestep
         period = self.p['control_period']
         ratio = period / ts

@@ -153,9 +153,10 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     the same phase, low-passed with this time constant
     (:class:`biped_control.blocks.load_estimate.LoadEstimator`), scales every F_Lj of K_j.
     Every inverse-dynamics load scales with a uniform mass error, so this corrects one once
-    the estimate has settled (``load_scale`` in the record).  ``engage_margin`` (None: always engaged) engages the compensating block only
-    while the stability margin of the measured state (blocks.margin.MarginMonitor, eqs. 72-74,
-    the stability_monitor node's) is below this coefficient, as the paper has it after eq. 74:
+    the estimate has settled (``load_scale`` in the record).  ``engage_margin`` (None: always
+    engaged) engages the compensating block only while the stability margin of the measured
+    state (blocks.margin.MarginMonitor, eqs. 72-74, the stability_monitor node's) is below this
+    coefficient, as the paper has it after eq. 74:
     inside the region of Fig. 14 "the perturbations ... will be automatically compensated",
     and the compensation "should be engaged earlier" than its boundary, at the dashed line;
     ``margin`` (N,) in the record.  ``rate_loop`` says where the servos' tachometer loop

@@ -37,7 +37,8 @@ LEG_AND_TRUNK = COORDS   # one function generator and one servo per drive
 GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'feedforward',
               'compensation', 'bandwidth_hz', 'frontal_bandwidth_hz', 'out', 'bag',
               'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
-              'stall_timeout', 'sensor_delay', 'stability_monitor', 'replanner')
+              'stall_timeout', 'sensor_delay', 'stability_monitor', 'replanner',
+              'load_estimate', 'plant_mass_scale')
 
 
 #: Wall time (s) without a tick after which a graph that has started counts as hung (the
@@ -78,6 +79,9 @@ def load_graph_config(path: str | None) -> dict:
             'bag': get(g, 'bag', 'graph', 'bool'),
             'clock_period': get(g, 'clock_period', 'graph', lo=0.0, hi=0.05, default=0.02),
             'sensor_delay': get(g, 'sensor_delay', 'graph', lo=0.0, hi=0.1, default=0.0),
+            'load_estimate': get(g, 'load_estimate', 'graph', lo=0.0, hi=10.0, default=0.0),
+            'plant_mass_scale': get(g, 'plant_mass_scale', 'graph', lo=0.5, hi=2.0,
+                                    default=1.0),
             'stall_timeout': get(g, 'stall_timeout', 'graph', lo=1.0, hi=3600.0,
                                  default=STALL_TIMEOUT_S),
             'stability_monitor': get(g, 'stability_monitor', 'graph', 'bool', default=False),
@@ -185,9 +189,10 @@ def node_plan(cfg: dict) -> list:
              {**common, 'mode': cfg['timing'],
               'control_period': cfg['control_period'], 'duration': cfg['duration'],
               'clock_every': clock_every(cfg), 'sensor_delay': cfg.get('sensor_delay', 0.0),
-              'command_publishers': len(LEG_AND_TRUNK), **servo}),
+              'command_publishers': len(LEG_AND_TRUNK),
+              'mass_scale': cfg.get('plant_mass_scale', 1.0), **servo}),
             ('load_feedforward', 'LoadFeedforward', 'load_feedforward',
-             {**common, **servo, **library})]
+             {**common, **servo, **library, 'load_estimate': cfg.get('load_estimate', 0.0)})]
     for j in LEG_AND_TRUNK:
         plan.append(('function_generator', 'FunctionGenerator', f'fg_{j}',
                      {**common, **library, 'joint': j}))
