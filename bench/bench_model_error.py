@@ -18,7 +18,8 @@ The reference loop (control_loop.run, lock-step 500 Hz, the shipped level gait, 
 compensation) on a plant whose every mass and inertia is 10 % below the model's.  K_j
 carries the model's loads times a scale: 1 (no estimate), the true 0.9 from the start, the
 true 0.9 only from a later time (an estimate that needed that long), and the load estimate
-of control_loop.run (low-pass of the transducers' total force, 1 s).  Writes
+of control_loop.run (the transducers' total over the vertical ground force the synergy plans
+at that phase, low-passed: 0.3 and 1 s; blocks/load_estimate.py).  Writes
 docs/bench/model_error.md (or --out).  Usage:
 
     python bench/bench_model_error.py [--synergy out/synergy/level/synergy.npz] [--seconds 20]
@@ -65,7 +66,9 @@ def main() -> None:
              ('x 0.9 from 0.2 s', {'scale_from': 0.2}),
              ('x 0.9 from 0.55 s (one step)', {'scale_from': 0.55}),
              ('x 0.9 from 1.5 s', {'scale_from': 1.5}),
-             ('the load estimate, low-pass 1 s (control_loop.run)', {'load_estimate': 1.0})]
+             ('the load estimate (over the planned ground force), 0.3 s (control_loop.run)',
+              {'load_estimate': 0.3}),
+             ('the load estimate (over the planned ground force), 1 s', {'load_estimate': 1.0})]
     lines = ['# A plant 10 % lighter than the model (issue 8, model error)', '',
              f'`python bench/bench_model_error.py --seconds {args.seconds:g}`: the reference '
              'loop, lock-step 500 Hz, no compensation, every mass and inertia of the plant x 0.9; '
