@@ -151,3 +151,27 @@ def test_scalar_and_vector_laws_agree():
                      np.array([dM, dM]))
         assert isinstance(a, float) and a == pytest.approx(float(b[0]), rel=1e-12, abs=1e-12)
     assert abs(a) <= 60.0
+
+
+def test_the_position_channel_and_the_drive_make_the_whole_law():
+    """valve_demand (the servo node's part) then drive (the drive's): step, and saturation.
+
+    Over one interval both give the lag of ``kp (u - phi) - kd phi' + dM`` (the drive's rate
+    is the instant's); the demand saturates at the limit given, floats and arrays alike.
+    """
+    from biped_control.blocks.servo import valve_demand
+    p = ServoParams.from_bandwidth(J_LEG, 5.0, tau_max=60.0)
+    whole, split = PneumaticServo(p, torque0=3.0), PneumaticServo(p, torque0=3.0)
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        u, q, dq, dM = (float(v) for v in rng.normal(0.0, 0.2, 4))
+        a = whole.step(0.002, u, q, dq, dM)
+        b = split.drive(0.002, valve_demand(p.kp, u, q, dM), dq)
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-12)
+    cmd = p.kp * 0.3 - p.kd * 0.0
+    expect = cmd + (3.0 - cmd) * math.exp(-0.002 / p.tau_a)
+    assert PneumaticServo(p, 3.0).drive(0.002, p.kp * 0.3, 0.0) == pytest.approx(expect)
+    assert valve_demand(100.0, 1.0, 0.0, 5.0, 50.0) == 50.0
+    assert valve_demand(100.0, -1.0, 0.0, 0.0, 50.0) == -50.0
+    np.testing.assert_array_equal(valve_demand(np.array([100.0, 1.0]), np.array([1.0, 1.0]),
+                                               np.zeros(2), 0.0, 50.0), [50.0, 1.0])

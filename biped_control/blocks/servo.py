@@ -185,12 +185,6 @@ class PneumaticServo:
         self.torque = np.clip(new, -p.tau_max, p.tau_max)
         return float(self.torque) if self.torque.ndim == 0 else self.torque.copy()
 
-    def command(self, u: ArrayLike, phi: ArrayLike, dphi: ArrayLike,
-                dM: ArrayLike = 0.0) -> np.ndarray:
-        """Return the demanded (unlagged) torque ``kp (u - phi) - kd phi' + dM`` [N m]."""
-        p = self.params
-        return p.kp * (np.asarray(u, float) - phi) - p.kd * np.asarray(dphi, float) + dM
-
     def step(self, dt: float, u: ArrayLike, phi: ArrayLike, dphi: ArrayLike,
              dM: ArrayLike = 0.0) -> float | np.ndarray:
         """Advance the servo by ``dt`` [s] and return the joint torque at the end of the step.

@@ -152,7 +152,6 @@ class JointServo(BipedNode):
         self.feedforwards = WindowStore()
         self.dM = 0.0
         self.join = TickJoin(self, ('dM',), 'conflicting_compensation')   # sync_compensation
-        self.t_prev = None
         self.ns_prev = None        # stamp (ns) of the last tick answered
         self.ns_seen = None        # stamp (ns) of the newest tick in sequence (answered or not)
         self.answered = None       # (phi, dphi) of that tick
@@ -288,7 +287,7 @@ class JointServo(BipedNode):
             self.get_logger().warning(f'joint_states: followed a new tick sequence at '
                                       f't = {ns / 1e9:.3f} s (was {prev / 1e9:.3f} s)')
             self._odd = []
-            self.ns_prev = self.t_prev = self.ns_seen = None
+            self.ns_prev = self.ns_seen = None
             self.join = TickJoin(self, ('dM',), 'conflicting_compensation')
             return True
         self.counters['late_states' if ns < prev else 'early_states'] += 1
@@ -353,7 +352,7 @@ class JointServo(BipedNode):
         if not math.isfinite(tau):
             return self.reject('joint_states: the valve demand computed is not finite')
         self.demand = tau
-        self.t_prev, self.ns_prev, self.answered = t, ns, (phi, dphi)
+        self.ns_prev, self.answered = ns, (phi, dphi)
         self.ticks += 1
         out = self._out
         out.effort = array('d', (tau,))
