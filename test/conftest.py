@@ -121,6 +121,12 @@ def level_synergies(tmp_path_factory):
 
 
 @pytest.fixture(scope='session')
+def level_file(level_synergies):
+    """Return the shipped level synergy (full resolution, as `bash .ci/main` writes it)."""
+    return level_synergies[1.0]
+
+
+@pytest.fixture(scope='session')
 def synergy_file(tmp_path_factory):
     """Synthesize a coarse level-gait synergy once per session; return its path."""
     from biped_control.synthesis.gait import KinematicProgram, load_gait

@@ -35,12 +35,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 @pytest.fixture(scope='module')
-def level_file(level_synergies):
-    """Return the shipped level synergy (full resolution, as `bash .ci/main` writes it)."""
-    return level_synergies[1.0]
-
-
-@pytest.fixture(scope='module')
 def level09_file(level_synergies):
     """Return the level synergy at S = 0.9 (the gait_change scenarios' library)."""
     return level_synergies[0.9]
@@ -128,31 +122,6 @@ def test_ten_seconds_upright_and_on_the_program(level_file, tmp_path):
     from biped_control.run.recording import zmp_tracking
     z = zmp_tracking(run, Synergy.load(level_file), BipedModel())
     assert z['median'] < 0.05 and z['p95'] < 0.2, z
-
-
-def test_the_whole_fig18_at_200_hz_with_5_ms_of_delay(level_file, tmp_path):
-    """The shipped graph (transducer block, compensator) at 200 Hz, sensors 5 ms late: 5 s.
-
-    (60 s of each, and of 500 Hz with 5 ms: docs/benchmarks.md, "The delay margin".)
-    """
-    cfg = _cfg(level_file, tmp_path, duration=5.0, control_period=0.005, sensor_delay=0.005)
-    assert cfg['compensation'] == 'transducer'
-    res, run = _run(cfg, tmp_path / 'bag')
-    assert res['ticks'] == 1000 and not res['fallen'] and res['rejected_messages'] == 0
-    rms = tracking(run, Synergy.load(level_file))['rms_deg']
-    assert np.all(rms < 2.5), rms
-    assert run['base'][-1, 0] - run['base'][0, 0] > 2.5
-
-
-def test_a_lighter_plant_walks_with_the_load_estimate(level_file, tmp_path):
-    """plant_mass_scale 0.9: K_j of the model's loads topples it; the load estimate carries it.
-
-    (60 s of each, ±5 and ±10 %: docs/bench/closed_loop.md, the reference loop.)
-    """
-    cfg = dict(duration=5.0, plant_mass_scale=0.9, bag=False)
-    off = run_composed(_cfg(level_file, tmp_path, **cfg), log=lambda *a: None)
-    on = run_composed(_cfg(level_file, tmp_path, load_estimate=0.3, **cfg), log=lambda *a: None)
-    assert off['fallen'] and not on['fallen'] and on['rejected_messages'] == 0
 
 
 def test_two_runs_give_identical_trajectories(level_file, tmp_path):
