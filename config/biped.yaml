@@ -81,5 +81,6 @@ simulation:
 # Physical limits of the plant's inputs (docs/architecture.md, "Input limits"): a command or a
 # push beyond them is rejected and counted by plant_simulator, never applied.
 limits:
-  max_torque: 2000.0        # N m, one drive's command (the servos saturate at 150-260 N m)
+  max_torque: 2000.0        # N m, one drive's command, a valve demand (the servos saturate
+                            # theirs here; the drives' torques at 150-404 N m)
   max_push_force: 5000.0    # N, magnitude of a push (about 7 body weights)

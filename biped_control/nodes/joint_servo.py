@@ -69,7 +69,7 @@ PARAMS = (
 ) + SERVO_PARAMS
 
 #: A tick more than MAX_GAP control periods (at least MIN_GAP_NS) after the last one
-#: answered is "early"; one before it "late": neither steps the valve model (they are
+#: answered is "early"; one before it "late": neither is answered (they are
 #: counted).  RESYNC consecutive such ticks, each after the previous by at most that gap (a
 #: restarted plant, a stream that really jumped), make the servo follow the new sequence.
 MAX_GAP = 10
