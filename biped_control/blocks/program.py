@@ -183,10 +183,15 @@ def drive_servo_params(syn: Synergy, bandwidth_hz: float = 6.0,
                        tau_a: float = 0.03, tau_max=None,
                        inertia: str = 'geometric') -> ServoParams:
     """Return the 8 drives' servo parameters as one ServoParams with (8,) arrays."""
-    ps = make_servo_params(syn, bandwidth_hz, frontal_bandwidth_hz, zeta, tau_a, tau_max,
-                           inertia)
+    return stack_servo_params(make_servo_params(syn, bandwidth_hz, frontal_bandwidth_hz, zeta,
+                                                tau_a, tau_max, inertia))
+
+
+def stack_servo_params(ps: Sequence[ServoParams]) -> ServoParams:
+    """Return one ServoParams with (n,) arrays from the n drives' ``ps`` (no slew limits)."""
     return ServoParams(kp=np.array([p.kp for p in ps]), kd=np.array([p.kd for p in ps]),
-                       tau_a=tau_a, tau_max=np.array([p.tau_max for p in ps]))
+                       tau_a=np.array([p.tau_a for p in ps]),
+                       tau_max=np.array([p.tau_max for p in ps]))
 
 
 def _periodic_interp(X: np.ndarray, T: float, t: float) -> np.ndarray:

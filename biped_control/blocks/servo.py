@@ -203,8 +203,7 @@ class PneumaticServo:
             new = cmd + (float(self.torque) - cmd) * self._decay
             self.torque = min(max(new, -self._tm), self._tm)
             return self.torque
-        return self.drive(dt, np.asarray(self.params.kp, float) * (np.asarray(u, float) - phi)
-                          + dM, dphi)
+        return self.drive(dt, valve_demand(self.params.kp, u, phi, dM), dphi)
 
 
 def valve_demand(kp, u, phi, dM=0.0, limit=math.inf):

@@ -42,10 +42,9 @@ import numpy as np
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..plant.model import COORDS
 from ..blocks.load_estimate import LoadEstimator, planned_at, planned_vertical_force
 from ..blocks.program import LoadProgram
-from ..plant.model import BipedModel
+from ..plant.model import BipedModel, COORDS
 from ..blocks.servo import equivalent_input
 from .common import (BipedNode, check_foot_forces, load_synergy, ParameterSpec, QOS_CONTROL,
                      QOS_PROGRAM, run_node, stamp_msg, stamp_ns)
@@ -83,11 +82,9 @@ class LoadFeedforward(BipedNode):
         self.scale = 1.0                 # the load estimate (1: the model's loads)
         self.estimator = None
         if self.p['load_estimate'] > 0.0:
-            bm = BipedModel()
-            self._planned = {}
-            self.estimator = LoadEstimator(self.synergy, bm, self.p['load_estimate'],
-                                           planned=self.planned(self.synergy, bm))
-            self._bm, self._ns_forces = bm, None
+            self._bm, self._planned, self._ns_forces = BipedModel(), {}, None
+            self.estimator = LoadEstimator(self.synergy, self._bm, self.p['load_estimate'],
+                                           planned=self.planned(self.synergy))
             self.create_subscription(JointState, 'foot_forces', self.on_forces, QOS_CONTROL)
         self.program_clock = ProgramClock(self)
         self.program_clock.publish()   # at once: a lock-step plant waits for the first program
@@ -95,11 +92,11 @@ class LoadFeedforward(BipedNode):
             values={'windows_with_saturation': self.saturated,
                     'switch_time': self.switch_time, 'load_scale': f'{self.scale:.4f}'}))
 
-    def planned(self, syn, bm=None) -> np.ndarray:
+    def planned(self, syn) -> np.ndarray:
         """Return (cached) the vertical ground force [N] ``syn`` plans at its samples."""
         key = id(syn)
         if key not in self._planned:
-            self._planned[key] = planned_vertical_force(syn, bm or self._bm)
+            self._planned[key] = planned_vertical_force(syn, self._bm)
         return self._planned[key]
 
     def on_forces(self, msg: JointState) -> None:

@@ -61,7 +61,8 @@ import numpy as np
 
 from ..blocks.compensation import CompensationParams, GyroCompensation, TransducerCompensation
 from ..blocks.load_estimate import LoadEstimator
-from ..blocks.program import FunctionGenerators, KnotProgram, LoadFeedforward, make_servo_params
+from ..blocks.program import (FunctionGenerators, KnotProgram, LoadFeedforward,
+                              make_servo_params, stack_servo_params)
 from ..blocks.servo import PneumaticServo, ServoParams, valve_demand
 from ..blocks.transducer import all_loaded, LOAD_THRESHOLD, measured_support
 from ..plant.model import BipedModel, COORDS, SIDES
@@ -189,9 +190,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         make_servo_params(syn, bandwidth_hz, frontal_bandwidth_hz, inertia=inertia)
     if len(sp) != _N8:
         raise ValueError(f'need {_N8} servo parameter sets, got {len(sp)}')
-    bank = ServoParams(kp=np.array([p.kp for p in sp]), kd=np.array([p.kd for p in sp]),
-                       tau_a=np.array([p.tau_a for p in sp]),
-                       tau_max=np.array([p.tau_max for p in sp]))
+    bank = stack_servo_params(sp)
     at_drive = rate_loop == 'drive'
     plant = Plant(bm, rigid_parallelogram=rigid_parallelogram, mass_scale=plant_mass_scale,
                   drives=bank if at_drive else None)
@@ -215,8 +214,8 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         knots = KnotProgram(syn, int(round(program_knots * 1e9)), duration, bank)
     ff = LoadFeedforward(syn, t0)
     F0, _ = ff.loads(0.0)
-    servos = [PneumaticServo(sp[j], torque0=F0[j] if torque0 == 'loads' else 0.0)
-              for j in range(_N8)]
+    servos = None if at_drive else [
+        PneumaticServo(sp[j], torque0=F0[j] if torque0 == 'loads' else 0.0) for j in range(_N8)]
     plant.reset_from_synergy(syn, t0)
     if at_drive and torque0 == 'zero':
         plant.drives.reset(np.zeros(_N8))
