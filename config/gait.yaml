@@ -61,6 +61,16 @@ gaits:
       centre: 0.0              # m ahead of N (the point N itself: 9.5 cm from the heel pad, 12 cm
                                # from the toe pads), or auto: the law's mean = the legs' own ZMP
                                # mean (here 1 cm inside the heel: no margin, docs/gait.md)
+      heel_margin: 0.0         # m: phase b's path starts this far inside A and ends toe_margin
+      toe_margin: 0.0          # inside B-C, joined to A and to B-C by two C3 edge steps of width
+      edge_step: 0.0           # edge_step (cycle fraction); 0, 0, 0: the path runs from A to B-C.
+                               # 0.06, 0.03, 0.015 lifts the transducer method from 35 to 60 % of
+                               # single support but costs the delay margin (ticks without ground
+                               # force with 5 ms) and forward pushes: measured, not shipped
+                               # (docs/gait.md, "A law inside the triangle"; bench/bench_zmp_law.py)
+      # land_blend: 0.06       # cycle fraction: the blend to flat before foot flat (default:
+                               # flat_blend); 0.04 gives CoP 0.7/2.5 cm but falls at 100 Hz and
+                               # with a heavier plant, 0.035 falls at once: not shipped
       correction_harmonics: 24 # periodic B-splines of the thigh and knee corrections that close the
       closure_weight: 10000.0  # double support (weight per metre of closure error)
       acc_weight: 0.6          # weight of their accelerations, per Winter's peak

@@ -202,3 +202,63 @@ def test_eq_46_scales_the_step_and_time(bm):
     # the same geometry at another period: angles equal at equal phase, speed halves
     assert np.allclose(p_slow.legs_all(u * 2.0)[0], base.legs_all(u * base.T)[0], atol=1e-9)
     assert p_slow.speed == pytest.approx(base.speed * base.T / 2.0)
+
+
+def test_the_law_runs_inside_the_triangle_between_its_edge_steps(bm, prog):
+    """Phase b with margins: inside A, B, C (all three pads loaded) except the edge steps.
+
+    The pad loads come from the statics of three supports at config/biped.yaml's pad
+    positions, not from the module: F_BC = F (x + d1) / (d1 + d2), F_A = F - F_BC.
+    """
+    from dataclasses import replace
+    from biped_control.params import load_params
+    td = load_params().transducers
+    b = replace(prog.bio, heel_margin=0.06, toe_margin=0.03, edge_step=0.015)
+    law = BiometricProgram(bm, replace(prog.spec, biometric=b)).zmp_law
+    T = prog.T
+    t_ff, t_ho, e = b.foot_flat * T, b.heel_off * T, b.edge_step * T
+    inner = np.linspace(t_ff + e, t_ho - e, 200)
+    x = np.array([law.point(float(t))[0] for t in inner])
+    assert x.min() >= -td.d1 + b.heel_margin - 1e-9
+    assert x.max() <= td.d2 - b.toe_margin + 1e-9
+    share_bc = (x + td.d1) / (td.d1 + td.d2)            # of the vertical force, on B and C
+    assert share_bc.min() > 0.2 and share_bc.max() < 0.9
+    # continuous at foot flat (from the heel contact) and at heel off (onto the toe line)
+    for t0 in (t_ff, t_ho):
+        a, c = (np.array(law.point(t0 + s)) for s in (-1e-7, 1e-7))
+        assert np.allclose(a, c, atol=1e-5), (t0, a, c)
+    # without margins (the shipped file) the law is A -> centre -> C over the whole phase b
+    xs = [prog.zmp_law.point(float(t))[0] for t in (t_ff + 1e-6, t_ho - 1e-6)]
+    assert xs[0] == pytest.approx(-td.d1, abs=1e-4) and xs[1] == pytest.approx(td.d2, abs=1e-4)
+
+
+@pytest.mark.parametrize('bad, msg', [({'heel_margin': 0.05}, 'edge_step'),
+                                      ({'edge_step': 0.2}, 'edge_step'),
+                                      ({'edge_step': 0.05, 'heel_off': 0.18},
+                                       'fit in the flat phase')])
+def test_bad_law_margins_are_named(bad, msg):
+    """A margin without an edge step, or steps wider than the flat phase, is a ConfigError."""
+    from biped_control.params import ConfigError, default_config_path, load_yaml
+    from biped_control.synthesis.biometric import parse_biometric
+    d = dict(load_yaml(default_config_path('gait.yaml'))['gaits']['level']['biometric'])
+    d.update({'heel_margin': 0.0, 'toe_margin': 0.0, 'edge_step': 0.0})
+    d.update(bad)
+    with pytest.raises(ConfigError, match=msg):
+        parse_biometric(d, 'gaits.level.biometric')
+
+
+def test_land_blend_changes_only_the_approach_to_foot_flat(bm, prog):
+    """land_blend = flat_blend is the shipped program; a shorter one changes the pitch only
+    in the blend before foot flat (the heel-off side keeps flat_blend)."""
+    from dataclasses import replace
+    b = prog.bio
+    same = BiometricProgram(bm, replace(prog.spec,
+                                        biometric=replace(b, land_blend=b.flat_blend)))
+    u = np.linspace(0, 1, 400, endpoint=False)
+    assert np.allclose(same.legs_all(u * prog.T)[0], prog.legs_all(u * prog.T)[0], atol=1e-12)
+    short = BiometricProgram(bm, replace(prog.spec, biometric=replace(b, land_blend=0.04)))
+    rho_s, rho = short._data_at(u)[3], prog._data_at(u)[3]    # the data angles, before the fit
+    heel_side = (u > b.heel_off) & (u < b.heel_off + b.flat_blend)
+    assert np.allclose(rho_s[heel_side], rho[heel_side], atol=1e-12)
+    land = (u > b.foot_flat - b.flat_blend) & (u < b.foot_flat - 0.04)
+    assert np.max(np.abs(rho_s[land] - rho[land])) > 1e-3

@@ -103,6 +103,11 @@ class BiometricSpec:
     pelvis_accel: float         #: g, the pelvis accelerations measured against this ...
     pelvis_weight: float        #: ... with this weight
     data_harmonics: int
+    heel_margin: float = 0.0    #: m inside A where phase b's path starts (after an edge step)
+    toe_margin: float = 0.0     #: m inside B-C where it ends (before an edge step)
+    edge_step: float = 0.0      #: cycle fraction: width of the two edge steps
+    #: cycle fraction: the blend to flat before foot flat (None: flat_blend serves both)
+    land_blend: float | None = None
 
 
 def parse_biometric(d: Mapping, path: str) -> BiometricSpec:
@@ -121,9 +126,19 @@ def parse_biometric(d: Mapping, path: str) -> BiometricSpec:
         pelvis_accel=get(d, 'pelvis_accel', path, lo=0.01, lo_open=True, hi=2.0),
         pelvis_weight=get(d, 'pelvis_weight', path, lo=0.0, hi=100.0),
         data_harmonics=get(d, 'data_harmonics', path, 'int', lo=4, hi=24),
+        heel_margin=get(d, 'heel_margin', path, lo=0.0, hi=0.1) if 'heel_margin' in d else 0.0,
+        toe_margin=get(d, 'toe_margin', path, lo=0.0, hi=0.1) if 'toe_margin' in d else 0.0,
+        edge_step=get(d, 'edge_step', path, lo=0.0, hi=0.1) if 'edge_step' in d else 0.0,
+        land_blend=(get(d, 'land_blend', path, lo=0.0, lo_open=True, hi=0.1)
+                    if 'land_blend' in d else None),
         )
     if not spec.foot_flat < spec.heel_off:
         raise ConfigError(f'{path}.heel_off: must be later than foot_flat ({spec.foot_flat})')
+    if (spec.heel_margin > 0 or spec.toe_margin > 0) and spec.edge_step <= 0:
+        raise ConfigError(f'{path}.edge_step: must be > 0 when heel_margin or toe_margin is set')
+    if 2 * spec.edge_step >= spec.heel_off - spec.foot_flat:
+        raise ConfigError(f'{path}.edge_step: the two edge steps must fit in the flat phase '
+                          f'(heel_off - foot_flat = {spec.heel_off - spec.foot_flat:g})')
     return spec
 
 
@@ -275,6 +290,7 @@ class BiometricProgram(LegProgram):
         kn = S * ref['knee'](u)
         fd = ref['foot']
         d = b.flat_blend
+        dl = d if b.land_blend is None else b.land_blend
         um = np.mod(u, 1.0)
         ff, ho = b.foot_flat, b.heel_off
         mid_swing = 0.5 * (ho + 1.0 + ff)              # opposite phase b, in [ho, 1 + ff)
@@ -283,15 +299,15 @@ class BiometricProgram(LegProgram):
         after = x > ho
         before = x > mid_swing                          # approaching the next foot flat
         xa = np.clip((x - ho) / d, 0.0, 1.0)
-        xb = np.clip((ff + 1.0 - x) / d, 0.0, 1.0)
+        xb = np.clip((ff + 1.0 - x) / dl, 0.0, 1.0)
         uc = np.where(after & ~before, ho + d * _soft(xa), uc)
-        uc = np.where(before, ff + 1.0 - d * _soft(xb), uc)
+        uc = np.where(before, ff + 1.0 - dl * _soft(xb), uc)
         off_a = fd(np.full(1, ho + 0.5 * d))[0]
-        off_b = fd(np.full(1, ff - 0.5 * d))[0]
+        off_b = fd(np.full(1, ff - 0.5 * dl))[0]
         off = fd(uc)
         # the two saturated offsets are joined early in the swing (width 0.2 of the cycle)
         w = smoothstep((x - (WINTER_STANCE + 0.02)) / 0.2)
-        far = (x > ho + d) & (x < ff + 1.0 - d)
+        far = (x > ho + d) & (x < ff + 1.0 - dl)
         off = np.where(far, off_a + (off_b - off_a) * w, off)
         rho = -S * (fd(u) - off)
         return th, th - kn, kn, rho
@@ -620,6 +636,11 @@ class RollingZmpLaw:
     * phase a [t_ds, t_ff]: at A (the heel contact, coordinate origin moved by +l1 = d1);
     * phase b [t_ff, t_ho]: from A to the centre point (switch around t_ab), resting there,
       then to C (switch around t_bc) -- the jumps of Fig. 5 made C3 steps filling phase b;
+      with ``heel_margin`` and ``toe_margin`` (m) the path between the two switches runs from
+      A + heel_margin to C - toe_margin, inside the triangle A, B, C where all three
+      transducers of eqs. 35-39 carry load, and two C3 edge steps of width ``edge_step``
+      (cycle fraction) join it to A at foot flat and to C at heel off (docs/gait.md,
+      "A law inside the triangle");
     * phase c [t_ho, T/2]: at C (the toe contact, origin moved by -l2 = d2).
 
     Laterally the ZMP lies on the footprints' centre lines.  The centre point is chosen, when
@@ -640,10 +661,14 @@ class RollingZmpLaw:
         self.xa = f.heel[0] - f.n_ahead            # heel pad, flat, relative to N
         self.xc = f.toe[0] - f.n_ahead              # toe pads, flat, relative to N
         self.r = f.r
-        span = self.t_ho - self.t_ff
+        e = b.edge_step * T
+        self.e = e
+        self.pa = self.xa + b.heel_margin           # where the path inside the triangle starts
+        self.pc = self.xc - b.toe_margin            # ... and ends
+        span = self.t_ho - self.t_ff - 2.0 * e
         w = 0.5 * (1.0 - b.centre_hold) * span
-        self.sw1 = (self.t_ff, self.t_ff + w)
-        self.sw2 = (self.t_ho - w, self.t_ho)
+        self.sw1 = (self.t_ff + e, self.t_ff + e + w)
+        self.sw2 = (self.t_ho - e - w, self.t_ho - e)
         self.t_ab = 0.5 * sum(self.sw1)
         self.t_bc = 0.5 * sum(self.sw2)
         self.step, self.width = prog.step, prog.width
@@ -651,8 +676,13 @@ class RollingZmpLaw:
         self.centre = auto if b.centre is None else b.centre
 
     def switch_edges(self) -> list:
-        """Return the start and end times of the two phase-b switches."""
-        return [*self.sw1, *self.sw2]
+        """Return the start and end times of the phase-b switches (and of the edge steps)."""
+        edges = [*self.sw1, *self.sw2]
+        return edges + ([self.t_ff, self.t_ho] if self.e > 0 else [])
+
+    @staticmethod
+    def _step(tau: float, a: float, b: float) -> float:
+        return float(smoothstep((tau - a) / (b - a))) if b > a else float(tau >= b)
 
     def _sigma(self, tau: float) -> float:
         return float(smoothstep(tau / self.t_ds)) if self.t_ds > 0 else 1.0
@@ -673,9 +703,14 @@ class RollingZmpLaw:
         if tau < self.t_ff:
             return (self.xa + self.r * float(prog.foot_pitch(tau)), 0.0, 0.0)
         if tau <= self.t_ho:
-            s1 = float(smoothstep((tau - self.sw1[0]) / (self.sw1[1] - self.sw1[0])))
-            s2 = float(smoothstep((tau - self.sw2[0]) / (self.sw2[1] - self.sw2[0])))
-            return (self.xa + (centre - self.xa) * s1 + (self.xc - centre) * s2, 0.0, 0.0)
+            st = self._step
+            s0 = st(tau, self.t_ff, self.t_ff + self.e) if self.e > 0 else 1.0
+            s1 = st(tau, *self.sw1)
+            s2 = st(tau, *self.sw2)
+            s3 = st(tau, self.t_ho - self.e, self.t_ho) if self.e > 0 else 0.0
+            pa, pc = (self.pa, self.pc) if self.e > 0 else (self.xa, self.xc)
+            return (self.xa + (pa - self.xa) * s0 + (centre - pa) * s1 + (pc - centre) * s2
+                    + (self.xc - pc) * s3, 0.0, 0.0)
         return (self.xc + self.r * float(prog.foot_pitch(tau)), 0.0, 0.0)
 
     def point(self, tau: float) -> tuple:
