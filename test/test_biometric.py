@@ -248,8 +248,10 @@ def test_bad_law_margins_are_named(bad, msg):
 
 
 def test_land_blend_changes_only_the_approach_to_foot_flat(bm, prog):
-    """land_blend = flat_blend is the shipped program; a shorter one changes the pitch only
-    in the blend before foot flat (the heel-off side keeps flat_blend)."""
+    """A land_blend changes the foot pitch only in the blend before foot flat.
+
+    land_blend = flat_blend is the shipped program; the heel-off side keeps flat_blend.
+    """
     from dataclasses import replace
     b = prog.bio
     same = BiometricProgram(bm, replace(prog.spec,
