@@ -238,10 +238,30 @@ def test_realtime_steps_on_its_own_until_duration(rclpy_context, synergy_file, s
     probe.answer = 0
     assert spin_until(ex, lambda: plant.finished)
     assert plant.tick == 10
-    assert spin_until(ex, lambda: len(probe.states) >= 11)
+    # every tick is published, but those stepped in a catch-up after a late timer (overrun)
+    assert spin_until(ex, lambda: len(probe.states) + plant.counters['overrun_ticks'] >= 11)
     # the drives ran on zero valve demands (their torques: the tachometer loops' alone)
     assert list(plant.newest) == [0.0] * 8
     assert list(probe.states[-1].effort) == list(plant.plant.torques)
+    plant.destroy_node()
+    probe.destroy_node()
+
+
+def test_realtime_steps_the_ticks_due_by_the_wall_clock(rclpy_context, synergy_file):
+    """The world does not wait: a timer 3 ticks late steps 3 ticks, publishes the newest.
+
+    Deterministic: the wall-clock origin of tick 0 is set 3 control periods (of 20 ms) in
+    the past and the timer callback called once by hand.
+    """
+    import time
+    plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: np.zeros(8),
+                              mode='realtime', control_period=0.02, duration=1.0)
+    plant._rt_t0 = time.perf_counter() - 3 * 0.02
+    plant._on_realtime()
+    assert plant.tick == 3 and plant.counters['overrun_ticks'] == 2
+    plant._on_realtime()                      # called again at once: nothing is due
+    assert plant.tick == 3 and plant.counters['overrun_ticks'] == 2
+    assert plant.result()['overrun_ticks'] == 2
     plant.destroy_node()
     probe.destroy_node()
 

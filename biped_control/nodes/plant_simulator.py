@@ -33,7 +33,11 @@ Modes
     sequence gives the same states (MuJoCo's step is deterministic; nothing depends on wall
     time).
     realtime: a wall-clock timer at ``control_period`` steps the plant with the newest command
-    of each drive (zero torque before its first), without waiting.
+    of each drive (zero torque before its first), without waiting.  The plant is the world:
+    its time follows the wall clock from tick 0 on, so when a timer callback comes late (the
+    executor was busy) it steps every tick that was due, on the commands it has, and
+    publishes the state of the newest (the ticks stepped without being published are counted
+    as ``overrun_ticks``).
 
 Per tick it publishes, in this order: ``/clock`` (rosgraph_msgs/Clock, every
 ``clock_every`` ticks), ``imu`` (sensor_msgs/Imu, frame ``imu``: trunk orientation, gyro,
@@ -185,7 +189,9 @@ class PlantSimulator(BipedNode):
         self.interference = None                    # who else publishes joint_commands
         self.answered: dict[str, float] = {}        # lockstep: the commands of the last step
         self.counters.update(stale_commands=0, pushes=0, stalls=0, duplicate_commands=0,
-                             conflicting_commands=0, dropped_pushes=0, early_commands=0)
+                             conflicting_commands=0, dropped_pushes=0, early_commands=0,
+                             overrun_ticks=0)
+        self._rt_t0 = None         # realtime: perf_counter of tick 0 (the world's time origin)
         self._kick_tick = -1
         self._first_done = False
         self.pushes_due = []       # (stamp ns, body, force): pushes stamped ahead of the clock
@@ -387,6 +393,7 @@ class PlantSimulator(BipedNode):
         self._first_done = True
         self.publish_tick()
         if self.p['mode'] == 'realtime':
+            self._rt_t0 = time.perf_counter() - self.tick * self.period_ns / 1e9
             self._rt.reset()
 
     def _on_kick(self) -> None:
@@ -427,6 +434,7 @@ class PlantSimulator(BipedNode):
                 'rejected_messages': self.counters['rejected_messages'],
                 'stale_commands': self.counters['stale_commands'],
                 'conflicting_commands': self.counters['conflicting_commands'],
+                'overrun_ticks': self.counters['overrun_ticks'],
                 'unstable': self.unstable, 'interference': self.interference}
 
     def latency_percentiles(self) -> dict:
@@ -438,8 +446,18 @@ class PlantSimulator(BipedNode):
                 'ticks': len(a)}
 
     def _on_realtime(self) -> None:
-        if self.advance(self.newest):
-            self.publish_tick()
+        """Step every tick due by the wall clock since tick 0; publish the newest."""
+        due = int(round((time.perf_counter() - self._rt_t0) * 1e9 / self.period_ns))
+        n = due - self.tick
+        if n <= 0:
+            return                               # the timer came early: the world is ahead
+        first = self.tick
+        for k in range(n):
+            if not self.advance(self.newest):
+                return
+        self.counters['overrun_ticks'] += n - 1
+        ce = self.p['clock_every']           # a /clock due on a skipped tick goes out now
+        self.publish_tick(force_clock=self.tick // ce != first // ce)
 
     # ------------------------------------------------------------------ input
     def on_command(self, msg: JointState) -> None:
