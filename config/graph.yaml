@@ -4,6 +4,10 @@ graph:
   mode: composed            # composed: all nodes in one process; processes: one per node
   timing: lockstep          # lockstep: the plant steps when all 8 servo commands arrived; realtime
   control_period: 0.002     # s, one control tick (an integer number of physics steps)
+  servo_bank: true          # true: one joint_servo node positions the 8 drives (one message in
+                            # and out per tick: what real time needs, docs/bench/realtime.md);
+                            # false: one node per drive, as drawn in Fig. 18 (the same results
+                            # in lock-step)
   sensor_delay: 0.0         # s (whole physics steps): the servos and the feedback blocks see
                             # the sensors this much late; the drives' tachometer loops act
                             # on the rate of the instant (it walks with 0.005: docs/benchmarks.md,

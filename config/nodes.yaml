@@ -20,7 +20,7 @@
     start_clock_subscribers: 9   # tick 0 once the 8 function generators, load_feedforward
     start_state_subscribers: 8   # and the 8 servos are matched: start nodes in any order
     command_publishers: 8        # one per servo: a further one stops the run, named
-# load_feedforward, transducer_feedback, compensator: their defaults
+# load_feedforward (publish_offset 0), transducer_feedback, compensator: their defaults
 # stability_monitor (optional, an observer: the plant does not wait for it): its defaults
 /**/fg_l_ankle_pitch:
   ros__parameters:
@@ -28,24 +28,35 @@
 /**/fg_l_knee:
   ros__parameters:
     joint: l_knee
+    publish_offset: 0.02    # s: the windows staggered over the 0.1 s slot
 /**/fg_l_hip_pitch:
   ros__parameters:
     joint: l_hip_pitch
+    publish_offset: 0.02    # s: the windows staggered over the 0.1 s slot
 /**/fg_r_ankle_pitch:
   ros__parameters:
     joint: r_ankle_pitch
+    publish_offset: 0.04    # s: the windows staggered over the 0.1 s slot
 /**/fg_r_knee:
   ros__parameters:
     joint: r_knee
+    publish_offset: 0.04    # s: the windows staggered over the 0.1 s slot
 /**/fg_r_hip_pitch:
   ros__parameters:
     joint: r_hip_pitch
+    publish_offset: 0.06    # s: the windows staggered over the 0.1 s slot
 /**/fg_trunk_pitch:
   ros__parameters:
     joint: trunk_pitch
+    publish_offset: 0.06    # s: the windows staggered over the 0.1 s slot
 /**/fg_frontal:
   ros__parameters:
     joint: frontal
+    publish_offset: 0.08    # s: the windows staggered over the 0.1 s slot
+# One servo per drive, as drawn in Fig. 18 (launch_graph's servo_bank: false).  A bank of all
+# eight instead (graph.yaml's default): one joint_servo with
+#   -p joints:=l_ankle_pitch,l_knee,l_hip_pitch,r_ankle_pitch,r_knee,r_hip_pitch,trunk_pitch,frontal
+# and the plant's command_publishers and start_state_subscribers 1 instead of 8.
 /**/servo_l_ankle_pitch:
   ros__parameters:
     joint: l_ankle_pitch

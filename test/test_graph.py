@@ -133,6 +133,20 @@ def test_two_runs_give_identical_trajectories(level_file, tmp_path):
     np.testing.assert_array_equal(a['tau'], b['tau'])
 
 
+def test_the_servo_bank_walks_the_per_drive_run(level_file, tmp_path):
+    """One joint_servo for the 8 drives (the default) is the graph of 8 servos, bit for bit.
+
+    Lock-step with the default compensation (the transducer path: dM through the bank).
+    """
+    cfg = _cfg(level_file, tmp_path, duration=1.0)
+    assert cfg['servo_bank'] and cfg['compensation'] != 'none'
+    _, a = _run(cfg, tmp_path / 'bank')
+    _, b = _run(_cfg(level_file, tmp_path, duration=1.0, servo_bank=False), tmp_path / 'eight')
+    assert len(a['t']) == len(b['t']) == 501
+    np.testing.assert_array_equal(a['q'], b['q'])
+    np.testing.assert_array_equal(a['tau'], b['tau'])
+
+
 def test_without_the_load_feedforward_tracking_is_worse(level_file, tmp_path):
     """Same gains, K_j off: the RMS joint error over 1 s is several times larger."""
     syn = Synergy.load(level_file)
@@ -144,7 +158,7 @@ def test_without_the_load_feedforward_tracking_is_worse(level_file, tmp_path):
 
 
 def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
-    """Processes mode: killing one servo ends every process; the launcher names it."""
+    """Processes mode: killing the servo bank ends every process; the launcher names it."""
     import yaml
     cfg = {'graph': {**_cfg(level_file, tmp_path, duration=0.0), 'mode': 'processes'}}
     cfg['graph'].pop('synergy_file')
@@ -156,7 +170,7 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
                           str(path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          env=env)
     try:
-        victim = _own_child(p.pid, '__node:=servo_l_knee')
+        victim = _own_child(p.pid, '__node:=servo_bank')
         assert victim, 'the servo process never started'
         time.sleep(1.0)
         children = _descendants(p.pid)
@@ -166,8 +180,8 @@ def test_a_killed_node_stops_the_graph_and_is_named(level_file, tmp_path):
         if p.poll() is None:
             p.kill()
     assert p.returncode == 1
-    assert 'servo_l_knee died' in text
-    assert len(children) >= 17
+    assert 'servo_bank died' in text
+    assert len(children) >= 10
     left = _alive(children)
     assert not left, f'processes left running: {left}'
 
@@ -181,7 +195,7 @@ def test_a_stopped_node_is_reported_as_a_hang_not_a_success(level_file, tmp_path
 
     import yaml
     g = _cfg(level_file, tmp_path, duration=600.0, mode='processes', bag=False,
-             stall_timeout=1.5)
+             stall_timeout=1.5, servo_bank=False)       # one servo per drive, as in Fig. 18
     g['synergy_file'] = str(level_file)
     path = tmp_path / 'graph.yaml'
     path.write_text(yaml.safe_dump({'graph': g}))
@@ -297,7 +311,8 @@ def test_processes_mode_walks_with_a_push_and_a_gait_change(level_file, level09_
 def test_ctrl_c_stops_every_process(level_file, tmp_path):
     """Processes mode: SIGINT to the launcher ends every node and exits 130, no traceback."""
     import yaml
-    g = _cfg(level_file, tmp_path, duration=0.0, mode='processes', bag=False)
+    g = _cfg(level_file, tmp_path, duration=0.0, mode='processes', bag=False,
+             servo_bank=False)
     g['synergy_file'] = str(level_file)
     path = tmp_path / 'graph.yaml'
     path.write_text(yaml.safe_dump({'graph': g}))

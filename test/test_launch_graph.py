@@ -24,15 +24,32 @@ from biped_control.params import ConfigError, default_config_path
 
 
 def test_default_graph_file_and_plan():
-    """The default file loads; the plan: plant, feedforward, a generator and a servo per drive."""
+    """The default file loads; the plan: plant, feedforward, a generator per drive, the bank.
+
+    With ``servo_bank: false`` a servo per drive instead; the plant then expects 8 command
+    publishers and 8 joint-state readers besides the feedback blocks, with the bank one.
+    The program publishers' windows are staggered over the publish period.
+    """
     cfg = load_graph_config(None)
+    assert cfg['servo_bank'] is True
     plan = node_plan(cfg)
     names = [n for _, _, n, _ in plan]
     assert names[0] == 'plant_simulator' and 'load_feedforward' in names
+    params = dict((n, p) for _, _, n, p in plan)
     for j in COORDS:
-        assert f'fg_{j}' in names and f'servo_{j}' in names
-    servo = dict((n, p) for _, _, n, p in plan)['servo_l_knee']
-    assert servo['use_sim_time'] is False and servo['joint'] == 'l_knee'
+        assert f'fg_{j}' in names and f'servo_{j}' not in names
+    bank = params['servo_bank']
+    assert bank['use_sim_time'] is False and bank['joints'].split(',') == list(COORDS)
+    assert params['plant_simulator']['command_publishers'] == 1
+    offsets = [params['load_feedforward']['publish_offset']] + [
+        params[f'fg_{j}']['publish_offset'] for j in COORDS]
+    assert offsets == sorted(offsets) and offsets[0] == 0.0 and max(offsets) < 0.1
+    assert len(set(offsets)) == 5          # on five of the /clock messages of a period
+    per_drive = {n: p for _, _, n, p in node_plan({**cfg, 'servo_bank': False})}
+    assert per_drive['servo_l_knee']['joint'] == 'l_knee' and 'servo_bank' not in per_drive
+    assert per_drive['plant_simulator']['command_publishers'] == 8
+    assert per_drive['plant_simulator']['start_state_subscribers'] \
+        == params['plant_simulator']['start_state_subscribers'] + 7
 
 
 @pytest.mark.parametrize('key, value, match', [
@@ -40,6 +57,7 @@ def test_default_graph_file_and_plan():
     ('timing', 'fast', 'graph.timing'),
     ('control_period', -1.0, 'graph.control_period'),
     ('feedforward', 'yes', 'graph.feedforward'),
+    ('servo_bank', 'yes', 'graph.servo_bank'),
 ])
 def test_bad_graph_file_names_the_key(tmp_path, key, value, match):
     """A bad value fails at load with the key in the message."""

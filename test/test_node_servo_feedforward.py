@@ -152,3 +152,63 @@ def test_synced_servo_waits_for_the_dM_of_its_tick(rclpy_context, synergy_file, 
     assert sv.demand == ref.demand
     for n in (fg, ff, sv, ref, probe):
         n.destroy_node()
+
+
+def test_a_servo_bank_answers_as_the_servos_of_its_drives(rclpy_context, synergy_file,
+                                                          spin_until):
+    """A bank of the 8 drives: one command per tick, each demand that of the drive's own servo.
+
+    Per drive, the valve demand of the core (kp (u + K_j - phi) + dM_j), as in the test
+    above, for distinct angles, rates and compensating moments; and bad joints are refused.
+    """
+    syn = Synergy.load(synergy_file)
+    over = [Parameter('synergy_file', value=str(synergy_file)),
+            Parameter('use_sim_time', value=True)]
+    fgs = [FunctionGenerator(context=rclpy_context, parameter_overrides=over + [
+        Parameter('joint', value=j)]) for j in COORDS]
+    ff = LoadFeedforward(context=rclpy_context, parameter_overrides=over)
+    sv = JointServo(context=rclpy_context, parameter_overrides=over + [
+        Parameter('joints', value=','.join(COORDS))])
+    probe = Node('probe', context=rclpy_context)
+    clock = probe.create_publisher(Clock, '/clock', 10)
+    states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
+    comp = probe.create_publisher(JointState, 'compensation', QOS_CONTROL)
+    cmds = []
+    probe.create_subscription(JointState, 'joint_commands', cmds.append, QOS_CONTROL)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    for n in (*fgs, ff, sv, probe):
+        ex.add_node(n)
+
+    def ready():
+        clock.publish(_clock(1, 0))
+        return all(sv.program_stores[j].covering(1.01) is not None
+                   and sv.feedforward_stores[j].covering(1.01) is not None for j in COORDS) \
+            and comp.get_subscription_count() >= 1
+    assert spin_until(ex, ready)
+    dM = [float(k) - 3.5 for k in range(8)]
+    dm = JointState(name=list(COORDS), effort=dM)
+    comp.publish(dm)
+    assert spin_until(ex, lambda: sv.dMs == tuple(dM))
+    bank = drive_servo_params(syn)
+    F, dF = LoadProgram(syn).at(1.01)
+    K, _ = equivalent_input(F, dF, np.zeros(8), syn.evaluate(1.01, 1), bank)
+    u = syn.evaluate(1.01, 0)
+    err = np.array([1e-4 * (k - 3.5) for k in range(8)])   # distinct, below saturation
+    phi = u + K - err
+    js = JointState(name=list(COORDS), position=list(phi), velocity=[0.05 * k for k in range(8)])
+    js.header.stamp.sec, js.header.stamp.nanosec = 1, 10_000_000
+    states.publish(js)
+    assert spin_until(ex, lambda: len(cmds) == 1)
+    assert list(cmds[0].name) == list(COORDS) and cmds[0].header.stamp.nanosec == 10_000_000
+    expect = bank.kp * err + np.asarray(dM)
+    assert np.all(np.abs(expect) < 2000.0)
+    np.testing.assert_allclose(cmds[0].effort, expect, rtol=1e-6, atol=1e-3)
+    for n in (*fgs, ff, sv, probe):
+        n.destroy_node()
+    for bad in ('l_knee,l_knee', 'l_knee,elbow'):
+        with pytest.raises(ValueError, match='joints'):
+            JointServo(context=rclpy_context, parameter_overrides=over + [
+                Parameter('joints', value=bad)])
+    with pytest.raises(ValueError, match='not both'):
+        JointServo(context=rclpy_context, parameter_overrides=over + [
+            Parameter('joints', value='l_knee'), Parameter('joint', value='l_knee')])

@@ -58,6 +58,7 @@ def plan(compensation: str = 'transducer') -> dict[str, tuple[str, dict]]:
     cfg = load_graph_config(None)
     cfg['compensation'] = compensation
     cfg['stability_monitor'] = True
+    cfg['servo_bank'] = False       # node by node: one servo per drive, as drawn in Fig. 18
     return {name: (mod, params) for mod, _, name, params in node_plan(cfg)}
 
 
@@ -73,6 +74,7 @@ def optional_nodes() -> dict[str, tuple[str, dict]]:
     """
     cfg = load_graph_config(None)
     cfg['replanner'] = {'library': REPLANNER_LIBRARY}
+    cfg['servo_bank'] = False
     base = plan()
     return {name: (mod, params) for mod, _, name, params in node_plan(cfg) if name not in base}
 

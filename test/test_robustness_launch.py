@@ -160,7 +160,8 @@ def test_a_hung_composed_graph_says_so_and_writes_its_summary(tmp_path, synergy_
             real(self, msg)
     monkeypatch.setattr(joint_servo.JointServo, 'on_state', mute)
     monkeypatch.setattr(launch_graph, 'summarize', lambda *a: None)    # no plots needed
-    path = _graph_file(tmp_path, synergy_file, duration=1.0, stall_timeout=1.0, bag=True)
+    path = _graph_file(tmp_path, synergy_file, duration=1.0, stall_timeout=1.0, bag=True,
+                       servo_bank=False)            # a servo per drive: one of them is mute
     assert main(['--config', str(path)]) == 1
     out = capfd.readouterr().out
     assert 'no progress' in out and "['r_knee']" in out, out

@@ -99,7 +99,7 @@ class FunctionGenerator(BipedNode):
         so a servo interpolates between the same knots whichever window it holds: the graph's
         result does not depend on when a timer fires (lock-step runs repeat exactly).
         """
-        now_ns = self.program_clock.now_ns if now_ns is None else now_ns
+        now_ns = self.program_clock.due_ns if now_ns is None else now_ns
         msg = self.window_at(grid_start(now_ns, self.p['publish_period']))
         self.pub.publish(msg)
         self.published += 1

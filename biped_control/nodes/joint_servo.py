@@ -23,7 +23,11 @@ acts on the drive's own rate of the instant and is simulated with the plant
 (plant_simulator; biped_control.blocks.servo says why).  The servo parameters (bandwidth_hz,
 zeta, tau_a, tau_max) must therefore be the plant's and the load feedforward's too, as
 launch_graph passes them.  One instance per drive: the six leg joints and, as further
-instances of the same executable, the trunk (psi) and frontal (theta) drives.
+instances of the same executable, the trunk (psi) and frontal (theta) drives.  With
+``joints`` (a comma-separated list of drives) one instance is a bank of servos: the same
+position loop for each drive named, answering each tick with one message for all of them
+(the graph's ``servo_bank``: one delivery of the joint state, the dM and the demands per tick
+instead of one per drive, which is what the real-time graph needs; docs/architecture.md).
 
 Each joint state message is one control tick: the servo evaluates the program windows at the
 message's stamp and publishes the demand stamped with the same time (so that a lock-step
@@ -31,10 +35,10 @@ plant can match it to the tick).
 Bad messages (NaN or inf, wrong lengths, unknown joint names, windows that do not cover the
 tick) are rejected, counted and logged; the servo keeps its last good data.
 
-Topics: subscribes ``joint_states`` (sensor_msgs/JointState), ``program/<joint>`` and
-``feedforward`` (trajectory_msgs/JointTrajectory), ``compensation`` (sensor_msgs/JointState,
-effort = dM per drive); publishes ``joint_commands`` (sensor_msgs/JointState, name = [joint],
-effort = [valve demand, N m]).
+Topics: subscribes ``joint_states`` (sensor_msgs/JointState), ``program/<joint>`` (for each
+drive) and ``feedforward`` (trajectory_msgs/JointTrajectory), ``compensation``
+(sensor_msgs/JointState, effort = dM per drive); publishes ``joint_commands``
+(sensor_msgs/JointState, name = the drives, effort = their valve demands, N m).
 """
 
 from __future__ import annotations
@@ -57,8 +61,10 @@ from .programs import SERVO_PARAMS, servo_bank
 PARAMS = (
     ParameterSpec('synergy_file', '', 'synergy.npz (for the reflected inertia of the drive)',
                   read_only=True),
-    ParameterSpec('joint', '', 'the drive this servo positions (required)', read_only=True,
-                  choices=COORDS),
+    ParameterSpec('joint', '', 'the drive this servo positions (required unless joints)',
+                  read_only=True, choices=('',) + COORDS),
+    ParameterSpec('joints', '', 'a bank: the drives this servo positions, comma-separated '
+                  '(instead of joint; one message per tick for all of them)', read_only=True),
     ParameterSpec('control_period', 0.002, 'nominal tick (s), used for the first tick',
                   lo=1e-4, hi=0.1),
     ParameterSpec('use_feedforward', True, 'superimpose K_j(t) on phi_j(t)'),
@@ -132,6 +138,21 @@ class WindowStore:
         return best
 
 
+def _drives(joint: str, joints: str) -> list:
+    """Return the drives of ``joint`` or ``joints`` (comma-separated); ValueError if bad."""
+    if joints.strip():
+        if joint:
+            raise ValueError('set joint or joints, not both')
+        names = [j.strip() for j in joints.split(',') if j.strip()]
+        bad = [j for j in names if j not in COORDS]
+        if bad or len(set(names)) != len(names):
+            raise ValueError(f'joints: drives of {", ".join(COORDS)}, each once; got {joints!r}')
+        return names
+    if not joint:
+        raise ValueError('parameter joint (or joints) is required')
+    return [joint]
+
+
 class JointServo(BipedNode):
     """Track u = phi_j + K_j with a reasonable-gain servo; publish the valve demand."""
 
@@ -141,16 +162,19 @@ class JointServo(BipedNode):
         if not self.p['synergy_file']:
             raise ValueError('parameter synergy_file is required')
         syn = load_synergy(self.p['synergy_file'])
-        self.joint = self.p['joint']
-        k = COORDS.index(self.joint)
+        self.joints = _drives(self.p['joint'], self.p['joints'])
+        self.joint = self.joints[0]
+        self.ks = [COORDS.index(j) for j in self.joints]
+        self.k = self.ks[0]
         bank = servo_bank(self, syn)                        # the drive has kd, tau_a
-        self.kp = float(bank.kp[k])
+        self.kps = [float(bank.kp[k]) for k in self.ks]
+        self.kp = self.kps[0]
         self.limit = load_limits().max_torque        # what the plant accepts
-        self.demand = math.nan                              # the last demand published
-        self.k = k
-        self.programs = WindowStore()
-        self.feedforwards = WindowStore()
-        self.dM = 0.0
+        self.demand = math.nan                              # the last demand published (the
+        self.demands = [math.nan] * len(self.joints)        # first drive's; all drives')
+        self.program_stores = {j: WindowStore() for j in self.joints}
+        self.feedforward_stores = {j: WindowStore() for j in self.joints}
+        self.dMs = (0.0,) * len(self.joints)
         self.join = TickJoin(self, ('dM',), 'conflicting_compensation')   # sync_compensation
         self.ns_prev = None        # stamp (ns) of the last tick answered
         self.ns_seen = None        # stamp (ns) of the newest tick in sequence (answered or not)
@@ -162,15 +186,45 @@ class JointServo(BipedNode):
                              conflicting_states=0, late_states=0, early_states=0, resyncs=0,
                              conflicting_compensation=0, dropped_future=0)
         self.cmd = self.create_publisher(JointState, 'joint_commands', QOS_CONTROL)
-        self._out = JointState(name=[self.joint])
-        self.create_subscription(JointTrajectory, f'program/{self.joint}', self.on_program,
-                                 QOS_PROGRAM)
+        self._out = JointState(name=list(self.joints))
+        for j in self.joints:
+            self.create_subscription(JointTrajectory, f'program/{j}',
+                                     lambda msg, j=j: self.on_program(msg, j), QOS_PROGRAM)
         self.create_subscription(JointTrajectory, 'feedforward', self.on_feedforward,
                                  QOS_PROGRAM)
         self.create_subscription(JointState, 'compensation', self.on_compensation, QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
         self.create_timer(1.0, lambda: self.publish_diagnostics(
-            values={'ticks': self.ticks, 'demand': self.demand}))
+            values={'ticks': self.ticks, **({'demand': self.demand} if len(self.joints) == 1
+                                            else {f'demand_{j}': d for j, d in
+                                                  zip(self.joints, self.demands)})}))
+
+    @property
+    def dM(self) -> float:
+        """Return (set) the newest compensating moment of the (first) drive."""
+        return self.dMs[0]
+
+    @dM.setter
+    def dM(self, value: float) -> None:
+        self.dMs = (float(value),) + tuple(self.dMs[1:])
+
+    @property
+    def programs(self) -> WindowStore:
+        """Return (set) the program windows of the (first) drive."""
+        return self.program_stores[self.joint]
+
+    @programs.setter
+    def programs(self, store: WindowStore) -> None:
+        self.program_stores[self.joint] = store
+
+    @property
+    def feedforwards(self) -> WindowStore:
+        """Return (set) the feedforward windows of the (first) drive."""
+        return self.feedforward_stores[self.joint]
+
+    @feedforwards.setter
+    def feedforwards(self, store: WindowStore) -> None:
+        self.feedforward_stores[self.joint] = store
 
     @property
     def program(self) -> ProgramWindow | None:
@@ -209,46 +263,58 @@ class JointServo(BipedNode):
         if why is not None:
             self.reject(f'{what}: {why}')
 
-    def on_program(self, msg: JointTrajectory) -> None:
-        """Keep the function generator's newest windows."""
-        if list(msg.joint_names) != [self.joint]:
-            return self.reject(f'program: for {list(msg.joint_names)[:3]}, not [{self.joint}]')
-        self._accept('program', self.programs, msg, 0, 1)
+    def on_program(self, msg: JointTrajectory, joint: str | None = None) -> None:
+        """Keep the function generator's newest windows (of ``joint``: the first drive)."""
+        joint = joint or self.joint
+        if list(msg.joint_names) != [joint]:
+            return self.reject(f'program: for {list(msg.joint_names)[:3]}, not [{joint}]')
+        self._accept('program', self.program_stores[joint], msg, 0, 1)
 
     def on_feedforward(self, msg: JointTrajectory) -> None:
-        """Keep the load feedforward's newest windows (this drive's column)."""
+        """Keep the load feedforward's newest windows (each drive's column)."""
         names = list(msg.joint_names)
-        if self.joint not in names or len(set(names)) != len(names):
-            return self.reject(f'feedforward: without {self.joint}, or a name twice')
-        self._accept('feedforward', self.feedforwards, msg, names.index(self.joint),
-                     len(names))
+        missing = [j for j in self.joints if j not in names]
+        if missing or len(set(names)) != len(names):
+            return self.reject(f'feedforward: without {missing[0] if missing else "?"}, or a '
+                               'name twice')
+        why = self._check_points(msg, len(names))
+        if why is None:
+            start = stamp_ns(msg.header.stamp)
+            try:
+                wins = [_window(msg, names.index(j)) for j in self.joints]
+            except ValueError as exc:
+                return self.reject(f'feedforward: {exc}')
+            for j, win in zip(self.joints, wins):
+                why = self.feedforward_stores[j].add(start, win, self.ns_prev) or why
+        if why is not None:
+            self.reject(f'feedforward: {why}')
 
     def on_compensation(self, msg: JointState) -> None:
         """Keep the newest compensating moment of this drive (and, synced, by its tick)."""
         names = msg.name
         effort = msg.effort
         if names == _COORD_LIST and len(effort) == _N8:     # the compensator's message
-            v = effort[self.k]
+            v = tuple(effort[k] for k in self.ks)
         else:
             names = list(names)
-            if len(effort) != len(names) or self.joint not in names \
+            if len(effort) != len(names) or any(j not in names for j in self.joints) \
                     or len(set(names)) != len(names) or not _COORD_SET.issuperset(names):
                 return self.reject('compensation: names (drives, each once) and efforts do '
                                    'not match')
-            v = effort[names.index(self.joint)]
+            v = tuple(effort[names.index(j)] for j in self.joints)
         if not bounded(effort, VALUE_LIMIT):           # any drive's: a corrupt message
             return self.reject('compensation: NaN, inf or implausible dM')
         ns = valid_stamp_ns(msg.header.stamp)
         if ns is None:
             return self.reject('compensation: stamp before 0 or nanosec >= 1e9')
         if not self._synced():
-            self.dM = v
+            self.dMs = v
             return
         if self.ns_prev is not None and ns <= self.ns_prev:
             return                             # a tick already answered: nothing to do
         if not self.join.file('dM', ns, v, self.ns_seen):
             return
-        self.dM = v
+        self.dMs = v
         waiting = self.join.waiting_for(ns)
         if waiting is not None:
             self._answer(ns, *waiting)       # the parked tick, checked when it came
@@ -306,16 +372,17 @@ class JointServo(BipedNode):
             return self.reject('joint_states: names (the 8 drives), positions and velocities '
                                'do not match')
         if names == _COORD_LIST:                        # the plant's order: each drive once
-            i = self.k
+            idx = self.ks
         else:
             if not _COORD_SET.issuperset(names):
                 return self.reject('joint_states: names (the 8 drives), positions and '
                                    'velocities do not match')
-            if names.count(self.joint) != 1:
+            if any(names.count(j) != 1 for j in self.joints):
                 return self.reject('joint_states: NaN, inf, implausible angles or rates, or '
                                    'the drive named twice')
-            i = names.index(self.joint)
-        phi, dphi = position[i], velocity[i]
+            idx = [names.index(j) for j in self.joints]
+        phi = tuple(position[i] for i in idx)
+        dphi = tuple(velocity[i] for i in idx)
         if not (bounded(position, POSITION_LIMIT) and bounded(velocity, RATE_LIMIT)):
             return self.reject('joint_states: NaN, inf, implausible angles or rates, or the '
                                'drive named twice')     # the whole state: one corrupt tick
@@ -327,35 +394,40 @@ class JointServo(BipedNode):
             return
         self._answer(ns, stamp, phi, dphi)
 
-    def _answer(self, ns: int, stamp, phi: float, dphi: float) -> None:
-        """Answer tick ``ns`` (checked and in sequence), or park it until its dM is in."""
+    def _answer(self, ns: int, stamp, phi: tuple, dphi: tuple) -> None:
+        """Answer tick ``ns`` (checked and in sequence), or park it until its dM is in.
+
+        ``phi``, ``dphi``: the angles and rates of the drives (``joints``), in their order.
+        """
         self.ns_seen = ns
         t = ns / 1e9
-        program = self.programs.covering(t)
-        if program is None:
+        programs = [self.program_stores[j].covering(t) for j in self.joints]
+        if None in programs:
             self.counters['program_missing'] += 1
             return
-        dM = self.dM if self.p['use_compensation'] else 0.0
+        dM = self.dMs if self.p['use_compensation'] else (0.0,) * len(self.joints)
         if self._synced():
             if not self.join.has(ns, ('dM',)):
                 self.join.wait(ns, (stamp, phi, dphi))   # answered when its dM arrives
                 return
             dM, = self.join.take(ns, ('dM',))
-        u = program.value(t)
+        u = [w.value(t) for w in programs]
         if self.p['use_feedforward']:
-            ff = self.feedforwards.covering(t)
-            if ff is None:
+            ffs = [self.feedforward_stores[j].covering(t) for j in self.joints]
+            if None in ffs:
                 self.counters['feedforward_missing'] += 1   # no answer: a lock-step plant
                 return                                      # repeats the tick
-            u += ff.value(t)
-        tau = valve_demand(self.kp, u, phi, dM, self.limit)
-        if not math.isfinite(tau):
+            u = [a + w.value(t) for a, w in zip(u, ffs)]
+        taus = [valve_demand(kp, uj, pj, dj, self.limit)
+                for kp, uj, pj, dj in zip(self.kps, u, phi, dM)]
+        if not all(math.isfinite(x) for x in taus):
             return self.reject('joint_states: the valve demand computed is not finite')
-        self.demand = tau
+        self.demands = taus
+        self.demand = taus[0]
         self.ns_prev, self.answered = ns, (phi, dphi)
         self.ticks += 1
         out = self._out
-        out.effort = array('d', (tau,))
+        out.effort = array('d', taus)
         out.header.stamp = stamp
         self.last = out
         self.cmd.publish(out)

@@ -175,7 +175,7 @@ class LoadFeedforward(BipedNode):
 
     def publish_window(self, now_ns: int | None = None) -> None:
         """Publish the window starting on the publish grid (programs.grid_start)."""
-        now_ns = self.program_clock.now_ns if now_ns is None else now_ns
+        now_ns = self.program_clock.due_ns if now_ns is None else now_ns
         self.pub.publish(self.window_at(grid_start(now_ns, self.p['publish_period'])))
 
 

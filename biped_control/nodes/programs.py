@@ -53,14 +53,26 @@ PROGRAM_PARAMS = (
                   lo=2, hi=10000),
     ParameterSpec('publish_period', 0.1, 'clock time (s) between two published windows',
                   lo=0.001, hi=10.0),
+    ParameterSpec('publish_offset', 0.0, 'clock time (s) after its grid start at which a '
+                  'window is published (< publish_period; launch_graph staggers the program '
+                  'publishers so that their windows do not all land on one tick)', lo=0.0,
+                  hi=10.0),
 )
 
 
 def window_rule(p: dict) -> str | None:
-    """Return why window < 2 publish_period (a program publisher's cross-parameter rule)."""
+    """Return why window < 2 publish_period or publish_offset >= publish_period, or None.
+
+    (A program publisher's cross-parameter rule.)  A window starting on the grid at g and
+    published at g + publish_offset must cover until the next one is published, at
+    g + publish_period + publish_offset: window >= 2 publish_period > that.
+    """
     if p['window'] < 2 * p['publish_period']:
         return (f"window must be >= 2 publish_period (the program would have gaps): window = "
                 f"{p['window']:g}, publish_period = {p['publish_period']:g}")
+    if p.get('publish_offset', 0.0) >= p['publish_period']:
+        return (f"publish_offset must be < publish_period: publish_offset = "
+                f"{p['publish_offset']:g}, publish_period = {p['publish_period']:g}")
     return None
 
 
@@ -167,6 +179,11 @@ class ProgramClock:
         self.period_ns = int(round(node.p['publish_period'] * 1e9))
         node.create_subscription(ClockMsg, '/clock', self.on_clock, QOS_CONTROL)
 
+    @property
+    def due_ns(self) -> int:
+        """Return the clock time less ``publish_offset`` (at least 0): its slot is due."""
+        return max(0, self.now_ns - int(round(self.node.p.get('publish_offset', 0.0) * 1e9)))
+
     def on_clock(self, msg: ClockMsg) -> None:
         """Publish the window of a new slot (or of an earlier one, after a clock reset).
 
@@ -180,13 +197,14 @@ class ProgramClock:
         repeated = ns == self.now_ns and self.slot is not None
         self.now_ns = ns
         self.period_ns = int(round(self.node.p['publish_period'] * 1e9))
-        if repeated or self.now_ns // self.period_ns != self.slot:
+        if repeated or self.due_ns // self.period_ns != self.slot:
             self.publish()
 
     def publish(self) -> None:
-        """Publish the window of the current slot now."""
-        self.slot = self.now_ns // self.period_ns
-        self.node.publish_window(self.now_ns)
+        """Publish the window of the current slot now (the slot of the clock less the offset)."""
+        due = self.due_ns
+        self.slot = due // self.period_ns
+        self.node.publish_window(due)
 
 
 def knots_ns(now: float, window: float, n: int, extra: int = 0) -> np.ndarray:

@@ -38,7 +38,7 @@ GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'f
               'compensation', 'bandwidth_hz', 'frontal_bandwidth_hz', 'out', 'bag',
               'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
               'stall_timeout', 'sensor_delay', 'stability_monitor', 'replanner',
-              'load_estimate', 'plant_mass_scale')
+              'load_estimate', 'plant_mass_scale', 'servo_bank')
 
 
 #: Wall time (s) without a tick after which a graph that has started counts as hung (the
@@ -85,6 +85,7 @@ def load_graph_config(path: str | None) -> dict:
             'stall_timeout': get(g, 'stall_timeout', 'graph', lo=1.0, hi=3600.0,
                                  default=STALL_TIMEOUT_S),
             'stability_monitor': get(g, 'stability_monitor', 'graph', 'bool', default=False),
+            'servo_bank': get(g, 'servo_bank', 'graph', 'bool', default=False),
             'push': None,
             'gait_change': None,
             'synergy_library': [str(x) for x in get(g, 'synergy_library', 'graph', 'list',
@@ -173,6 +174,23 @@ def clock_every(cfg: dict) -> int:
     return max(1, int(round(cfg['clock_period'] / cfg['control_period'])))
 
 
+#: The program publishers' default publish_period (programs.PROGRAM_PARAMS), s.
+PUBLISH_PERIOD = 0.1
+
+
+def publish_offsets(cfg: dict, n: int) -> list:
+    """Return the ``publish_offset`` (s) of n program publishers, spread over the period.
+
+    Every program publisher would otherwise publish its window on the same /clock message,
+    one tick carrying n windows (a burst of about 10 ms in rclpy that a real-time graph pays
+    as latency); the offsets put them on different /clock messages (pairs, with the default
+    clock_period 0.02 s), without changing any window's content (they start on the grid).
+    """
+    step = clock_every(cfg) * cfg['control_period']
+    slots = max(1, int(PUBLISH_PERIOD / step + 1e-9))
+    return [round(((i * slots) // n) * step, 9) for i in range(n)]
+
+
 def node_plan(cfg: dict) -> list:
     """Return [(module, class name, node name, parameters)] of the graph."""
     # no node needs ROS sim time: the plant stamps every message with its tick, the servos and
@@ -185,27 +203,34 @@ def node_plan(cfg: dict) -> list:
                                               + [cfg['replanner']['library']])
     servo = {'bandwidth_hz': cfg['bandwidth_hz'],
              'frontal_bandwidth_hz': cfg['frontal_bandwidth_hz']}
+    bank = bool(cfg.get('servo_bank'))      # one joint_servo for the 8 drives
+    offsets = publish_offsets(cfg, 1 + len(LEG_AND_TRUNK))
+    servo_node = {**common, **servo, 'control_period': cfg['control_period'],
+                  'use_feedforward': cfg['feedforward'],
+                  'use_compensation': cfg['compensation'] != 'none',
+                  'sync_compensation': cfg['timing'] == 'lockstep'}
     plan = [('plant_simulator', 'PlantSimulator', 'plant_simulator',
              {**common, 'mode': cfg['timing'],
               'control_period': cfg['control_period'], 'duration': cfg['duration'],
               'clock_every': clock_every(cfg), 'sensor_delay': cfg.get('sensor_delay', 0.0),
-              'command_publishers': len(LEG_AND_TRUNK),
+              'command_publishers': 1 if bank else len(LEG_AND_TRUNK),
               'mass_scale': cfg.get('plant_mass_scale', 1.0), **servo}),
             ('load_feedforward', 'LoadFeedforward', 'load_feedforward',
-             {**common, **servo, **library, 'load_estimate': cfg.get('load_estimate', 0.0)})]
-    for j in LEG_AND_TRUNK:
+             {**common, **servo, **library, 'load_estimate': cfg.get('load_estimate', 0.0),
+              'publish_offset': offsets[0]})]
+    for j, off in zip(LEG_AND_TRUNK, offsets[1:]):
         plan.append(('function_generator', 'FunctionGenerator', f'fg_{j}',
-                     {**common, **library, 'joint': j}))
-        plan.append(('joint_servo', 'JointServo', f'servo_{j}',
-                     {**common, **servo, 'joint': j,
-                      'control_period': cfg['control_period'],
-                      'use_feedforward': cfg['feedforward'],
-                      'use_compensation': cfg['compensation'] != 'none',
-                      'sync_compensation': cfg['timing'] == 'lockstep'}))
+                     {**common, **library, 'joint': j, 'publish_offset': off}))
+        if not bank:
+            plan.append(('joint_servo', 'JointServo', f'servo_{j}', {**servo_node, 'joint': j}))
+    if bank:
+        plan.append(('joint_servo', 'JointServo', 'servo_bank',
+                     {**servo_node, 'joints': ','.join(LEG_AND_TRUNK)}))
     # the plant starts once every program publisher hears /clock and every tick reader is in
     plan[0][3]['start_clock_subscribers'] = 1 + len(LEG_AND_TRUNK)
     plan[0][3]['start_push_publishers'] = int(bool(cfg.get('push')))   # the scenario node
-    plan[0][3]['start_state_subscribers'] = len(LEG_AND_TRUNK) + bool(cfg.get('bag')) \
+    plan[0][3]['start_state_subscribers'] = (1 if bank else len(LEG_AND_TRUNK)) \
+        + bool(cfg.get('bag')) \
         + 2 * (cfg['compensation'] != 'none')
     if cfg['compensation'] != 'none':
         plan.append(('transducer_feedback', 'TransducerFeedback', 'transducer_feedback',
