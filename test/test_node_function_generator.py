@@ -28,6 +28,7 @@ from trajectory_msgs.msg import JointTrajectory
 from biped_control.plant.model import COORDS
 from biped_control.nodes.common import QOS_PROGRAM
 from biped_control.nodes.function_generator import FunctionGenerator
+from biped_control.nodes.programs import grid_start
 
 pytestmark = pytest.mark.ros
 
@@ -127,3 +128,28 @@ def test_parameters_from_the_params_file(synergy_file, tmp_path):
         fg.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_a_publish_offset_publishes_the_grid_window_later(rclpy_context, synergy_file):
+    """A publish_offset delays when a window goes out, not where it starts.
+
+    With 0.04 s, slot k's window (starting on the grid at k 0.1 s) goes out at the first
+    /clock at or after k 0.1 + 0.04 s; an offset of a whole period is refused.
+    """
+    over = [Parameter('synergy_file', value=str(synergy_file)), Parameter('joint', value='l_knee')]
+    fg = FunctionGenerator(context=rclpy_context, parameter_overrides=over + [
+        Parameter('publish_offset', value=0.04)])
+    sent = []
+    fg.publish_window = lambda now_ns=None: sent.append((fg.program_clock.now_ns, now_ns))
+    for ms in range(0, 300, 20):                       # /clock every 20 ms
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = divmod(ms * 1_000_000, 1_000_000_000)
+        fg.program_clock.on_clock(c)
+    clock_ms = [a // 1_000_000 for a, _ in sent]
+    assert clock_ms == [0, 140, 240]                   # slot 0 at once, then 0.1 + 0.04, ...
+    starts = [fg.window_at(grid_start(due, 0.1)).header.stamp for _, due in sent]
+    assert [s.sec + s.nanosec * 1e-9 for s in starts] == pytest.approx([0.0, 0.1, 0.2])
+    fg.destroy_node()
+    with pytest.raises(ValueError, match='publish_offset must be < publish_period'):
+        FunctionGenerator(context=rclpy_context, parameter_overrides=over + [
+            Parameter('publish_offset', value=0.1)])
