@@ -24,7 +24,8 @@ at 10 N or more (the transducer method's condition), ticks without ground force;
 margins of issue 8 (5 ms of sensor delay, 100 Hz control, a plant 10 % heavier with the load
 estimate) and a forward trunk push (0.1 s at 2 s + four phases of the step, no compensation).
 A table of the shares of single support each pad is unloaded, by tenth of the half step
-from the programmed landing, shows where the transducer method is lost.  Writes
+from the programmed landing, shows where the transducer method is lost; two more give the
+landing heel's height before its programmed strike, in the program and in the plant.  Writes
 docs/bench/zmp_law.md (or --out).  Usage (about 8 min on 2 cores):
 
     python bench/bench_zmp_law.py [--seconds 20] [--jobs 2]
@@ -104,6 +105,38 @@ def heel_approach(syn) -> list:
     return out
 
 
+def walked_heel(syn, seconds: float = 6.0) -> list:
+    """Return the plant's landing heel pad height [mm] at APPROACH_MS from programmed strikes.
+
+    The reference loop (transducer path) with Plant.step wrapped to record the pad heights
+    after every control tick; for each heel strike k T/2 (k = 3, ...; right foot for odd k),
+    the height of that foot's pad A at each offset, averaged over the strikes.
+    """
+    from biped_control.plant import simulation
+    from biped_control.run import control_loop as cl
+    rec = []
+    step = simulation.Plant.step
+
+    def recording(self, torques, n_substeps=1):
+        step(self, torques, n_substeps)
+        rec.append((self.time, *self.pad_positions()[:, 2]))
+    simulation.Plant.step = recording
+    try:
+        cl.run(syn, seconds, compensation='transducer')
+    finally:
+        simulation.Plant.step = step
+    r = np.array(rec)
+    half = syn.period / 2
+    out = []
+    for ms in APPROACH_MS + (0,):
+        h = []
+        for k in range(3, int(r[-1, 0] / half)):
+            i = int(np.argmin(np.abs(r[:, 0] - (k * half + ms / 1000.0))))
+            h.append(r[i, 1 + (3 if k % 2 else 0)])
+        out.append(1000.0 * float(np.mean(h)))
+    return out
+
+
 def case(args: tuple) -> dict:
     """Synthesize one variant and run its walks; return its figures."""
     name, over, seconds, folder = args
@@ -114,7 +147,7 @@ def case(args: tuple) -> dict:
     syn = Synergy.load(path)
     summary = json.loads((path.parent / 'summary.json').read_text())
     out = {'name': name, 'over': over, 'psi': summary.get('psi_range_deg'),
-           'approach': heel_approach(syn)}
+           'approach': heel_approach(syn), 'walked_heel': walked_heel(syn)}
 
     def walk(dur, **kw):
         res = cl.run(syn, dur, **kw)
@@ -189,6 +222,15 @@ def main() -> None:
     for r in results:
         lines.append(f'| {r["name"].split(" (")[0]} | '
                      + ' | '.join(f'{h:.2f}' for h in r['approach']) + ' |')
+    lines += ['', 'The same heel pad in the plant (the reference loop, transducer path, 6 s): '
+              'its height [mm] at those times before, and at, the programmed heel strike, '
+              'the mean over the strikes after the first second. The plant\'s landing heel is '
+              'millimetres high where the program has it grazing the ground, so it lands late.',
+              '', '| variant | ' + ' | '.join(f'{ms} ms' for ms in APPROACH_MS) + ' | 0 ms |',
+              '|---' * (len(APPROACH_MS) + 2) + '|']
+    for r in results:
+        lines.append(f'| {r["name"].split(" (")[0]} | '
+                     + ' | '.join(f'{h:.2f}' for h in r['walked_heel']) + ' |')
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text('\n'.join(lines) + '\n')
     print('\n'.join(lines))
