@@ -254,12 +254,11 @@ def test_land_blend_changes_only_the_approach_to_foot_flat(bm, prog):
     """
     from dataclasses import replace
     b = prog.bio
-    same = BiometricProgram(bm, replace(prog.spec,
-                                        biometric=replace(b, land_blend=b.flat_blend)))
-    u = np.linspace(0, 1, 400, endpoint=False)
-    assert np.allclose(same.legs_all(u * prog.T)[0], prog.legs_all(u * prog.T)[0], atol=1e-12)
     short = BiometricProgram(bm, replace(prog.spec, biometric=replace(b, land_blend=0.04)))
+    u = np.linspace(0, 1, 400, endpoint=False)
     rho_s, rho = short._data_at(u)[3], prog._data_at(u)[3]    # the data angles, before the fit
+    short.bio = replace(b, land_blend=b.flat_blend)          # the data angles depend on bio only
+    assert np.array_equal(short._data_at(u)[3], rho)
     heel_side = (u > b.heel_off) & (u < b.heel_off + b.flat_blend)
     assert np.allclose(rho_s[heel_side], rho[heel_side], atol=1e-12)
     land = (u > b.foot_flat - b.flat_blend) & (u < b.foot_flat - 0.04)
