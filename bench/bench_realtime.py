@@ -22,7 +22,7 @@ executor comes late it steps every tick that was due on the commands it has
 (plant_simulator's ``overrun_ticks``).  A run counts as upright when the biped has not fallen
 at the end.  Per case: runs upright, the real-time factor, the share of ticks stepped without
 being published, the tick latency p99 (joint_states out to the last command in).  Run on an
-idle machine; writes docs/bench/realtime.md (or --out).  Usage (about 20 min):
+idle machine; writes docs/bench/realtime.md (or --out).  Usage (about 35 min):
 
     python bench/bench_realtime.py [--seconds 60] [--runs 10] [--process-runs 3]
 """
