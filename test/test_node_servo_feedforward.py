@@ -141,13 +141,14 @@ def test_synced_servo_waits_for_the_dM_of_its_tick(rclpy_context, synergy_file, 
     dm.header.stamp.nanosec = 8_000_000                      # the previous tick's dM
     comp.publish(dm)
     states.publish(js)
-    assert spin_until(ex, lambda: sv.dM == 7.0)
+    assert spin_until(ex, lambda: sv.dMs == (7.0,))
     ex.spin_once(timeout_sec=0.2)
     assert sv.ticks == 0                                     # waits for the dM of 10 ms
     dm.header.stamp.nanosec, dm.effort = 10_000_000, [-3.0] * 8
     comp.publish(dm)
     assert spin_until(ex, lambda: sv.ticks == 1)
-    ref.programs, ref.feedforwards, ref.dM = sv.programs, sv.feedforwards, -3.0
+    ref.program_stores, ref.feedforward_stores, ref.dMs = (sv.program_stores,
+                                                           sv.feedforward_stores, (-3.0,))
     ref.on_state(js)                                        # the same tick with that dM
     assert sv.demand == ref.demand
     for n in (fg, ff, sv, ref, probe):

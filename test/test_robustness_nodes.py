@@ -244,7 +244,8 @@ def test_servo_program_feedforward_and_compensation_floods(servo_kit, synergy_fi
     ff_variants.append(('duplicate name', m))
     counted, sent = _flood(sv, sv.on_feedforward, ff_variants, ['rejected_messages'])
     assert counted == sent
-    assert len(sv.programs.by_start) <= WINDOWS and len(sv.feedforwards.by_start) <= WINDOWS
+    assert len(sv.program_stores[sv.joint].by_start) <= WINDOWS \
+        and len(sv.feedforward_stores[sv.joint].by_start) <= WINDOWS
     # compensation: bad values, names, stamps; future stamps beyond the horizon not kept
     good_dm = _stamp(JointState(name=list(COORDS), effort=[2.0] * 8), ns=5 * PERIOD_NS)
     bad = list(_bad_vectors(good_dm, ('effort',))) + list(_bad_stamps(good_dm, 0))

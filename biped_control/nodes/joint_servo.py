@@ -200,41 +200,14 @@ class JointServo(BipedNode):
                                                   zip(self.joints, self.demands)})}))
 
     @property
-    def dM(self) -> float:
-        """Return (set) the newest compensating moment of the (first) drive."""
-        return self.dMs[0]
-
-    @dM.setter
-    def dM(self, value: float) -> None:
-        self.dMs = (float(value),) + tuple(self.dMs[1:])
-
-    @property
-    def programs(self) -> WindowStore:
-        """Return (set) the program windows of the (first) drive."""
-        return self.program_stores[self.joint]
-
-    @programs.setter
-    def programs(self, store: WindowStore) -> None:
-        self.program_stores[self.joint] = store
-
-    @property
-    def feedforwards(self) -> WindowStore:
-        """Return (set) the feedforward windows of the (first) drive."""
-        return self.feedforward_stores[self.joint]
-
-    @feedforwards.setter
-    def feedforwards(self, store: WindowStore) -> None:
-        self.feedforward_stores[self.joint] = store
-
-    @property
     def program(self) -> ProgramWindow | None:
-        """Return the newest accepted program window (None before the first)."""
-        return self.programs.newest
+        """Return the (first) drive's newest accepted program window (None before the first)."""
+        return self.program_stores[self.joint].newest
 
     @property
     def feedforward(self) -> ProgramWindow | None:
-        """Return the newest accepted feedforward window (None before the first)."""
-        return self.feedforwards.newest
+        """Return the (first) drive's newest accepted feedforward window (None before one)."""
+        return self.feedforward_stores[self.joint].newest
 
     def _check_points(self, msg: JointTrajectory, n: int) -> str | None:
         if not 2 <= len(msg.points) <= 100_000:
@@ -284,8 +257,9 @@ class JointServo(BipedNode):
                 wins = [_window(msg, names.index(j)) for j in self.joints]
             except ValueError as exc:
                 return self.reject(f'feedforward: {exc}')
-            for j, win in zip(self.joints, wins):
-                why = self.feedforward_stores[j].add(start, win, self.ns_prev) or why
+            refused = [self.feedforward_stores[j].add(start, win, self.ns_prev)
+                       for j, win in zip(self.joints, wins)]
+            why = next((r for r in refused if r is not None), None)   # one window, one reason
         if why is not None:
             self.reject(f'feedforward: {why}')
 

@@ -452,7 +452,7 @@ class PlantSimulator(BipedNode):
         if n <= 0:
             return                               # the timer came early: the world is ahead
         first = self.tick
-        for k in range(n):
+        for _ in range(n):
             if not self.advance(self.newest):
                 return
         self.counters['overrun_ticks'] += n - 1

@@ -703,12 +703,12 @@ class RollingZmpLaw:
         if tau < self.t_ff:
             return (self.xa + self.r * float(prog.foot_pitch(tau)), 0.0, 0.0)
         if tau <= self.t_ho:
-            st = self._step
-            s0 = st(tau, self.t_ff, self.t_ff + self.e) if self.e > 0 else 1.0
+            # (without margins pa = xa and pc = xc: the edge steps move nothing)
+            st, pa, pc = self._step, self.pa, self.pc
+            s0 = st(tau, self.t_ff, self.t_ff + self.e)
             s1 = st(tau, *self.sw1)
             s2 = st(tau, *self.sw2)
-            s3 = st(tau, self.t_ho - self.e, self.t_ho) if self.e > 0 else 0.0
-            pa, pc = (self.pa, self.pc) if self.e > 0 else (self.xa, self.xc)
+            s3 = st(tau, self.t_ho - self.e, self.t_ho)
             return (self.xa + (pa - self.xa) * s0 + (centre - pa) * s1 + (pc - centre) * s2
                     + (self.xc - pc) * s3, 0.0, 0.0)
         return (self.xc + self.r * float(prog.foot_pitch(tau)), 0.0, 0.0)
