@@ -266,6 +266,24 @@ def test_realtime_steps_the_ticks_due_by_the_wall_clock(rclpy_context, synergy_f
     probe.destroy_node()
 
 
+def test_a_catch_up_that_reaches_the_duration_publishes_its_newest_tick(
+        rclpy_context, synergy_file, spin_until):
+    """A timer late past the end steps the ticks left, counts them, publishes the last one.
+
+    Deterministic, as above: 5 ticks are due, the run has 3 (60 ms of 20 ms ticks).
+    """
+    import time
+    plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: np.zeros(8),
+                              mode='realtime', control_period=0.02, duration=0.06)
+    plant._rt_t0 = time.perf_counter() - 5 * 0.02
+    plant._on_realtime()
+    assert plant.finished and plant.tick == 3 and plant.counters['overrun_ticks'] == 2
+    assert spin_until(ex, lambda: 3 * 20_000_000 in {_ns(m.header.stamp)
+                                                    for m in probe.states})
+    plant.destroy_node()
+    probe.destroy_node()
+
+
 def test_executable_help_and_bad_parameter(synergy_file):
     """--help exits 0; a control_period that is no multiple of the timestep exits 2."""
     cmd = [sys.executable, '-m', 'biped_control.nodes.plant_simulator']

@@ -454,8 +454,12 @@ class PlantSimulator(BipedNode):
         first = self.tick
         for _ in range(n):
             if not self.advance(self.newest):
-                return
-        self.counters['overrun_ticks'] += n - 1
+                break
+        stepped = self.tick - first
+        if stepped == 0 or self.unstable:
+            return
+        # the newest of the ticks stepped goes out, also when the run ended among them
+        self.counters['overrun_ticks'] += stepped - 1
         ce = self.p['clock_every']           # a /clock due on a skipped tick goes out now
         self.publish_tick(force_clock=self.tick // ce != first // ce)
 
