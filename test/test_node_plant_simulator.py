@@ -278,8 +278,8 @@ def test_a_catch_up_that_reaches_the_duration_publishes_its_newest_tick(
     plant._rt_t0 = time.perf_counter() - 5 * 0.02
     plant._on_realtime()
     assert plant.finished and plant.tick == 3 and plant.counters['overrun_ticks'] == 2
-    assert spin_until(ex, lambda: 3 * 20_000_000 in {_ns(m.header.stamp)
-                                                    for m in probe.states})
+    assert spin_until(ex, lambda: 3 * 20_000_000 in {
+        _ns(m.header.stamp) for m in probe.states})
     plant.destroy_node()
     probe.destroy_node()
 
