@@ -156,3 +156,29 @@ def test_measured_support_classifies_by_the_pad_forces():
     assert m['none'].tolist() == [False, False, False, True, False]
     assert m['stance'][[0, 1, 4]].tolist() == [0, 0, 1]
     assert m['valid'].tolist() == [True, False, False, False, True]
+
+
+def test_planned_validity_is_the_share_of_single_support_inside_the_triangle(level_file):
+    """The shipped program's bound on the transducer method, against the statics solved anew.
+
+    Each single-support sample: the weight at the law's point, the three pad forces from the
+    3 x 3 equilibrium (force, moments about the point) by np.linalg.solve; the method holds
+    where all three carry 10 N.  No law keeps the pads loaded while the foot rolls, so the
+    planned share is at most the flat share.
+    """
+    from biped_control.synergy_file import CONTACT_CODES, Synergy
+    bm = BipedModel()
+    syn = Synergy.load(level_file)
+    got = td.planned_validity(syn, bm)
+    g = bm.params.transducers
+    W = float(np.sum(bm.analysis.body_mass)) * 9.81
+    xy = np.array([[-g.d1, 0.0], [g.d2, g.s], [g.d2, -g.s]])
+    single = syn.contact[:, 1] == CONTACT_CODES['swing']
+    ok = []
+    for i in np.flatnonzero(single):
+        p = syn.zmp[i, :2] - syn.anchor_pos[i, :2]
+        f = np.linalg.solve(np.vstack([np.ones(3), (xy - p).T]), [W, 0.0, 0.0])
+        ok.append(bool(np.all(f >= td.LOAD_THRESHOLD)))
+    assert got['transducer_valid_planned'] == pytest.approx(np.mean(ok), abs=1e-12)
+    assert got['single_support'] == pytest.approx(single.mean())
+    assert 0.3 < got['transducer_valid_planned'] <= got['single_support_flat'] < 1.0

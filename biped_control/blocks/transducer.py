@@ -78,7 +78,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..plant.model import BipedModel, COORDS, SIDES, TRANSDUCERS
-from ..synergy_file import Synergy
+from ..synergy_file import CONTACT_CODES, Synergy
 from ..synthesis.zmp import EXTERNAL_ANGLES, STAR_COORDS, ZmpDynamics
 
 #: Rigid sagittal rotation above the supporting ankle (default set of beta_i, with psi).
@@ -188,6 +188,37 @@ def measured_support(forces: ArrayLike, contact: float = 1.0,
     return {'single': single, 'double': on.all(axis=1), 'none': ~on.any(axis=1),
             'stance': stance, 'pads': pads,
             'valid': single & np.all(pads >= threshold, axis=1)}
+
+
+def planned_validity(syn: Synergy, bm: BipedModel, threshold: float = LOAD_THRESHOLD) -> dict:
+    """Return how much of the program's single support the transducer method can hold at most.
+
+    In single support (the other foot in swing, contact code 'swing') the anchor's three pads
+    are statically determinate: the whole weight ``W`` at the ZMP law's point ``p`` (relative
+    to N) gives ``(F_Az, F_Bz, F_Cz)`` by :func:`forces_from_moments` with zero moments about
+    p, as the transducer block's nominal forces.  The method holds (text after eq. 39) only
+    where all three carry ``threshold`` N or more, i.e. where the law runs inside the
+    triangle A, B, C; never while the foot rolls on its heel (phase a) or toes (phase c) of
+    Fig. 5, where the law sits on A or on the line B-C.  Returns the shares of the program's
+    single-support samples with the anchor foot flat (``single_support_flat``) and with
+    all three planned pad forces at ``threshold`` or more (``transducer_valid_planned``),
+    and the single support's share of the period (``single_support``).  A plant that walks
+    the program exactly reaches the second; no plant reaches more than the first.
+    """
+    codes = np.asarray(syn.contact, dtype=int)
+    single = codes[:, 1] == CONTACT_CODES['swing']
+    if not single.any():
+        raise ValueError('the synergy has no single support')
+    flat = np.isin(codes[:, 0], (CONTACT_CODES['flat'], CONTACT_CODES['sole']))
+    td = bm.params.transducers
+    weight = float(np.sum(bm.analysis.body_mass)) * float(-bm.analysis.opt.gravity[2])
+    rel = (np.asarray(syn.zmp, float) - np.asarray(syn.anchor_pos, float))[single, :2]
+    pads = np.array([forces_from_moments(weight, 0.0, 0.0, float(td.d1), float(td.d2),
+                                         float(td.s), point=p) for p in rel])
+    loaded = np.all(pads >= threshold, axis=1)
+    return {'single_support': float(single.mean()),
+            'single_support_flat': float(flat[single].mean()),
+            'transducer_valid_planned': float(loaded.mean())}
 
 
 def eq39_printed(dMx: ArrayLike, dMy: ArrayLike, coeffs: np.ndarray

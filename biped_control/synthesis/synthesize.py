@@ -42,9 +42,17 @@ from ..run import plots
 _PSI, _THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
 
 
-def summary(syn: Synergy) -> dict:
-    """Return the JSON summary of a synergy (what the README and docs quote)."""
+def summary(syn: Synergy, bm: BipedModel | None = None) -> dict:
+    """Return the JSON summary of a synergy (what the README and docs quote).
+
+    With the biped ``bm`` it also gives ``single_support`` (the shares of the program's
+    single support with the anchor flat and with the transducer method valid:
+    :func:`biped_control.blocks.transducer.planned_validity`).
+    """
     m = dict(syn.meta)
+    if bm is not None:
+        from ..blocks.transducer import planned_validity
+        m['single_support'] = planned_validity(syn, bm)
     m['psi_range_deg'] = [math.degrees(float(syn.phi[:, _PSI].min())),
                           math.degrees(float(syn.phi[:, _PSI].max()))]
     m['theta_range_deg'] = [math.degrees(float(syn.phi[:, _THETA].min())),
@@ -92,7 +100,7 @@ def write_outputs(syn: Synergy, prog, bm: BipedModel, folder: Path,
     """Write synergy.npz, summary.json and the plots into ``folder``; return the summary."""
     folder.mkdir(parents=True, exist_ok=True)
     syn.save(folder / 'synergy.npz')
-    s = summary(syn)
+    s = summary(syn, bm)
     (folder / 'summary.json').write_text(json.dumps(s, indent=2))
     if make_plots:
         plots.phase_plane(syn, folder / 'phase_plane.png')
