@@ -110,10 +110,47 @@ def test_loop_is_deterministic(bm, syn):
         assert np.array_equal(a[key], b[key]), key
 
 
+def test_gyro_compensation_vanishes_on_the_program_while_the_foot_rolls(level_file):
+    """On the program, eq. 25 as printed (deviations 'both') gives no moments, in every phase.
+
+    The plant placed on the program (no settling) at synergy samples of the heel roll, the
+    flat foot and the toe roll: the IMU reads the anchor's programmed roll, which the block
+    takes as the ideal tipping; with that roll left out (xi° = 0) the heel-roll sample asks for
+    tens of N m.
+    """
+    from biped_control.plant.model import BipedModel
+    from biped_control.plant.simulation import Plant
+    from biped_control.synergy_file import Synergy
+    syn = Synergy.load(level_file)
+    fg = program.FunctionGenerators(syn)
+    g = compensation.GyroCompensation(syn)
+    assert g.p.deviations == 'both'
+    plant = Plant(BipedModel())
+    codes = syn.contact[:, 0]
+    picks = {c: int(np.flatnonzero(codes == c)[len(np.flatnonzero(codes == c)) // 4])
+             for c in (-1, 3, 1)}                         # heel, flat (sole), toe
+    for code, k in picks.items():
+        t = float(syn.t[k])
+        plant.reset_from_synergy(syn, t, settle=False)
+        q, dq = plant.joint_state()
+        gyro, _, quat = plant.imu()
+        anchor = fg.anchor(t)
+        dM = g.moments(t, anchor, q, dq, gyro, quat, fg, t)
+        assert np.abs(dM).max() < 1e-6, (code, dM)
+        if code == -1:
+            xi, _ = g.tipping(anchor, q, dq, gyro, quat)
+            assert abs(xi[0]) > np.radians(1.0)            # the programmed heel roll
+            nominal = g._nominal
+            g._nominal = (np.zeros_like(nominal[0]), np.zeros_like(nominal[1]))
+            assert np.abs(g.moments(t, anchor, q, dq, gyro, quat, fg, t)).max() > 10.0
+            g._nominal = nominal
+
+
 def test_gyro_compensation_vanishes_on_the_synergy_and_restores(syn):
     """The moments vanish on the ideal synergy (eqs. 21-24) and oppose internal errors."""
     fg = program.FunctionGenerators(syn)
-    g = compensation.GyroCompensation(syn)
+    g = compensation.GyroCompensation(
+        syn, compensation.CompensationParams(deviations='internal'))
     t = 0.3
     q, dq = fg(t), fg(t, 1)
     level = np.array([1.0, 0.0, 0.0, 0.0])

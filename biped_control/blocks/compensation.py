@@ -221,16 +221,17 @@ class CompensationParams:
     in biped_control.blocks.compensation).
     ``deviations`` selects what enters the measured beta of eq. 25: ``'both'`` (eq. 25 as
     written: the measured joint angles and the anchor foot's tipping xi_s, xi_f from the
-    gyroscope; eq. 30 then asks the drives for a tipping acceleration no drive has, and the
-    level gait falls within about a second, docs/equations.md), ``'tipping'`` (the programmed
-    joint angles and the measured xi: only the part of the external deviation the internal
-    coordinates do not explain) or ``'internal'`` (the
-    measured joint angles with xi = 0: then ``B^-1 d(beta'')`` is eq. 24 applied to the
-    internal errors and ``dM = A d(phi'')`` is an inertia-weighted correction of the internal
-    synergy with the support-phase inertia matrix A(t), the paper's "correction of the
-    locomotion system inertiality").
-    ``gain`` scales dM (1 = eq. 30 as derived; 0 switches the block off).  The defaults,
-    ``'internal'`` at 0.3 of eq. 30, are what the level gait walks with (docs/benchmarks.md).
+    gyroscope, taken against the program's own tipping, GyroCompensation), ``'tipping'``
+    (the programmed joint angles and the measured xi: only the part of the external deviation
+    the internal coordinates do not explain; the level gait falls with it within 1.2 s) or
+    ``'internal'`` (the measured joint angles with xi = 0: then ``B^-1 d(beta'')`` is eq. 24
+    applied to the internal errors and ``dM = A d(phi'')`` is an inertia-weighted correction
+    of the internal synergy with the support-phase inertia matrix A(t), the paper's
+    "correction of the locomotion system inertiality"; it has no delay margin).
+    ``gain`` scales dM (1 = eq. 30 as derived; 0 switches the block off); it scales the
+    transducer path's moments too.  The defaults, ``'both'`` at 0.3 of eq. 30, are what the
+    level gait walks with, with 5 ms of delay too, and with more margin against pushes than
+    feedforward alone (docs/bench/closed_loop.md).
     ``taylor_nominal`` takes the ideal synergy at t2 from eqs. 21-22 too
     (``beta°(t2) = beta°(t1) + beta°'(t1) tau``, ``beta°'(t2) = beta°'(t1) + beta°''(t1) tau``,
     ``beta°''(t2) = beta°''(t1)``), so that dM vanishes exactly on the ideal synergy; with the
@@ -242,7 +243,7 @@ class CompensationParams:
     c1: float = 2 * 0.8 * (2 * math.pi * 0.5)
     c2: float = 1.0
     tau: float = 0.02
-    deviations: str = 'internal'
+    deviations: str = 'both'
     gain: float = 0.3
     taylor_nominal: bool = True
     threshold: float = LOAD_THRESHOLD   #: N, pad load below which the transducer method is off
@@ -278,6 +279,35 @@ def foot_tipping(row: np.ndarray, q: np.ndarray, dq: np.ndarray, gyro: np.ndarra
             np.array([pitch_rate - float(row @ dq), roll_rate]))
 
 
+def nominal_tipping(syn: Synergy, bm: BipedModel) -> tuple[np.ndarray, np.ndarray]:
+    """Return (xi, xi') (n, 2): the tipping (xi_s, xi_f) :func:`foot_tipping` reads on the program.
+
+    Each sample is placed in its contact phase (:meth:`biped_control.synthesis.zmp.ZmpDynamics
+    .place`) and the IMU site's orientation and angular velocity (site frame, as the plant's
+    gyro) are read.  Zero in the flat (sole) phase; in the heel and toe phases it is the
+    foot's programmed roll.
+    """
+    import mujoco
+
+    from ..synthesis.zmp import ZmpDynamics
+    from ..synergy_file import CONTACT_NAMES
+    zd = ZmpDynamics(bm)
+    m, d = zd.m, zd.data
+    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, 'imu')
+    n = len(syn.t)
+    xi, rate = np.zeros((n, 2)), np.zeros((n, 2))
+    v6, quat = np.zeros(6), np.zeros(4)
+    rows = [np.asarray(syn.B[k], dtype=float)[_TRUNK_ROW, :8] for k in range(len(SIDES))]
+    for i in range(n):
+        k = int(syn.anchor[i])
+        zd.place(syn.phi[i], syn.dphi[i], syn.ddphi[i], SIDES[k], syn.anchor_pos[i],
+                 CONTACT_NAMES.get(int(syn.contact[i, 0]), 'flat'))
+        mujoco.mju_mat2Quat(quat, d.site_xmat[site])
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, site, v6, 1)
+        xi[i], rate[i] = foot_tipping(rows[k], syn.phi[i], syn.dphi[i], v6[:3], quat)
+    return xi, rate
+
+
 class GyroCompensation:
     """The compensating block with the gyroscope: eqs. 19-30 (biped_control.blocks.compensation).
 
@@ -290,11 +320,24 @@ class GyroCompensation:
     ``beta° = B_a phi°`` (``xi = 0``).  Then eq. 24 gives beta''(t1) and
     ``dM = A(t) B_a^-1 (beta''(t1) - beta°''(t1))`` (eq. 30 as corrected in compensation.py),
     with A(t) interpolated along the synergy.
+
+    The ideal synergy's own tipping: in the heel and toe phases of Fig. 5 the anchor foot
+    rolls by program (xi_s from -17 deg at heel strike to +7.5 deg before toe off on the level
+    gait), which ``beta° = B_a phi°`` with ``xi = 0`` leaves out.  So the measured tipping is
+    taken against the program's (:func:`nominal_tipping`, the same reading on the program
+    placed in its contact phase): ``xi - xi°(t)``, ``xi' - xi°'(t)``, interpolated between
+    the synergy's samples.  Without it eq. 24 demands that the programmed roll be undone, and
+    with ``deviations='both'`` the level gait falls within 1.4 s (docs/equations.md, eq. 25).
+    ``bm`` is the biped the synergy was made for (default: config/biped.yaml's); the
+    program's tipping is computed by :meth:`nominal_tipping` once, at the first call.
     """
 
-    def __init__(self, syn: Synergy, params: CompensationParams | None = None):
+    def __init__(self, syn: Synergy, params: CompensationParams | None = None,
+                 bm: BipedModel | None = None):
         """Build one :class:`Compensator` per anchor foot."""
         self.syn = syn
+        self._bm = bm
+        self._nominal = None
         self.p = params if params is not None else CompensationParams()
         self.T = syn.period
         A = np.asarray(syn.A, dtype=float)
@@ -312,6 +355,14 @@ class GyroCompensation:
         """Return ((xi_s, xi_f), rates) of the anchor foot from the IMU and the joints."""
         return foot_tipping(self.B[anchor][_TRUNK_ROW, :_N8], q, dq, gyro, quat)
 
+    def nominal_tipping(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return (xi°, xi°') (n, 2) of the program at every synergy sample (computed once)."""
+        if self._nominal is None:
+            bm = self._bm if self._bm is not None else BipedModel()
+            self.syn.check_biped(bm.params, "the compensating block's model")
+            self._nominal = nominal_tipping(self.syn, bm)
+        return self._nominal
+
     def moments(self, t_abs: float, anchor: str, q: np.ndarray, dq: np.ndarray,
                 gyro: np.ndarray, quat: np.ndarray, fg: FunctionGenerators,
                 t_loop: float) -> np.ndarray:
@@ -321,9 +372,13 @@ class GyroCompensation:
         if p.deviations not in ('both', 'tipping', 'internal'):
             raise ValueError(f"deviations must be 'both', 'tipping' or 'internal', got "
                              f"{p.deviations!r}")
-        xi, dxi = self.tipping(anchor, q, dq, gyro, quat)
         if p.deviations == 'internal':
             xi, dxi = np.zeros(2), np.zeros(2)
+        else:                         # the tipping off the program's (class docstring)
+            xi, dxi = self.tipping(anchor, q, dq, gyro, quat)
+            xi_nom, rate_nom = self.nominal_tipping()
+            xi = xi - _periodic_interp(xi_nom, self.T, t_abs)
+            dxi = dxi - _periodic_interp(rate_nom, self.T, t_abs)
         ph = [fg(t_loop, nu) for nu in (0, 1, 2)]
         if p.taylor_nominal:       # eqs. 21-22 applied to the ideal synergy as well
             ph2 = [ph[0] + ph[1] * p.tau, ph[1] + ph[2] * p.tau, ph[2]]

@@ -66,7 +66,7 @@ from ..plant.model import BipedModel, SIDES
 from ..synergy_file import Synergy
 from ..synthesis.stability import (EDGE_SOURCES, EquivalentModel, FIELDS, margin_along_synergy,
                                    PLANES, RULES)
-from .compensation import foot_tipping
+from .compensation import foot_tipping, nominal_tipping  # noqa: F401 (re-exported)
 from .program import FunctionGenerators
 from .transducer import LOAD_THRESHOLD, unloaded_transducers
 
@@ -89,35 +89,6 @@ def zmp_clearance(model: EquivalentModel) -> tuple[float, float]:
         r = model.lever(s)
         out.append(s * (g * r[0] - model.accel[0] * r[1] + model.moment / model.mass) / g)
     return out[0], out[1]
-
-
-def nominal_tipping(syn: Synergy, bm: BipedModel) -> tuple[np.ndarray, np.ndarray]:
-    """Return (xi, xi') (n, 2): the tipping (xi_s, xi_f) :func:`foot_tipping` reads on the program.
-
-    Each sample is placed in its contact phase (:meth:`biped_control.synthesis.zmp.ZmpDynamics
-    .place`) and the IMU site's orientation and angular velocity (site frame, as the plant's
-    gyro) are read.  Zero in the flat (sole) phase; in the heel and toe phases it is the
-    foot's programmed roll.
-    """
-    import mujoco
-
-    from ..synthesis.stability import _pivot_of
-    from ..synthesis.zmp import ZmpDynamics
-    zd = ZmpDynamics(bm)
-    m, d = zd.m, zd.data
-    site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, 'imu')
-    n = len(syn.t)
-    xi, rate = np.zeros((n, 2)), np.zeros((n, 2))
-    v6, quat = np.zeros(6), np.zeros(4)
-    rows = [np.asarray(syn.B[k], dtype=float)[_TRUNK_ROW, :8] for k in range(len(SIDES))]
-    for i in range(n):
-        k = int(syn.anchor[i])
-        zd.place(syn.phi[i], syn.dphi[i], syn.ddphi[i], SIDES[k], syn.anchor_pos[i],
-                 _pivot_of(syn.contact[i, 0]))
-        mujoco.mju_mat2Quat(quat, d.site_xmat[site])
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, site, v6, 1)
-        xi[i], rate[i] = foot_tipping(rows[k], syn.phi[i], syn.dphi[i], v6[:3], quat)
-    return xi, rate
 
 
 class _Frozen:

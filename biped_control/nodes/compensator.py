@@ -116,6 +116,8 @@ class CompensatorNode(BipedNode):
         # per synergy: (GyroCompensation: eqs. 19-30 along it, its FunctionGenerators)
         self.blocks = {id(syn): (GyroCompensation(syn, self.params),   # ValueError on a bad
                                  FunctionGenerators(syn, 0.0))}        # eq. 24
+        if self.p['mode'] in ('gyro', 'auto') and self.params.deviations != 'internal':
+            self.blocks[id(syn)][0].nominal_tipping()   # now, not in the first tick's callback
         self.schedule, self.library = make_schedule(self)
         self.switch_time = None
         self.imu = None            # (gyro (3,), quaternion w x y z (4,))
