@@ -235,6 +235,23 @@ def test_the_level_gait_walks_a_minute_with_the_whole_fig18(syn):
     assert abs(s['heading_deg']) < 5.0 and s['distance_m'] > 40.0
 
 
+def test_the_gyro_path_carries_a_delay_and_a_push_feedforward_alone_does_not(syn):
+    """Eq. 25 as printed (the foot's tipping against the program's): 5 ms of delay, a push.
+
+    ``auto`` (the transducer path while the anchor's pads are loaded, the gyro path when one
+    unloads) walks 10 s with 5 ms of sensor delay (with the joint-space gyro path it fell
+    within a second); a 30 N forward trunk push (0.1 s) a quarter into the step fells the
+    biped with feedforward alone and not with the gyro path (docs/bench/closed_loop.md: the
+    largest survived there are 12.5 and 43.75 N).
+    """
+    s = cl.summarize(cl.run(syn, 10.0, compensation='auto', sensor_delay=0.005))
+    assert not s['fallen'] and s['walked_s'] == 10.0, s
+    assert s['path_share']['gyro'] > 0.05 and s['path_share']['transducer'] > 0.05
+    kick = cl.Push(2.0 + syn.period / 8, 'trunk', (30.0, 0.0, 0.0), 0.1)
+    assert cl.run(syn, 5.0, push=kick)['fallen']
+    assert not cl.run(syn, 5.0, compensation='gyro', push=kick)['fallen']
+
+
 @pytest.mark.parametrize('hz', [100, 200])
 def test_slower_control_rates_walk(syn, hz):
     """At 100 and 200 Hz control (the drives' rate loops still at every physics step): 10 s."""
