@@ -84,6 +84,38 @@ def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line('markers', 'linter: a code style check (flake8, pep257, copyright)')
 
 
+#: The test files that take longest, longest first, with their worker-seconds in
+#: ``bash .ci/test`` on 2 cores.  They run before the others (pytest_collection_modifyitems):
+#: with ``--dist loadfile --no-loadscope-reorder`` (.ci/test) the workers take whole files in
+#: this order, so a long file never starts last and leaves one worker alone at the end.  The
+#: first two start together: test_synergy builds the session's level synergies while
+#: test_synthesize_cli needs none, so neither worker waits for the other's lock at the start.
+#: Files not listed follow in collection order; a wrong or stale list only costs time.
+LONGEST_FIRST = (
+    'test_synergy.py',                  # 73 s (the level synergies, five syntheses, Fig. 7)
+    'test_synthesize_cli.py',           # 35 s
+    'test_graph_processes.py',          # 43 s (and more than one core: its node processes)
+    'test_control_loop.py',             # 35 s (the 60 s walk)
+    'test_graph.py',                    # 30 s
+    'test_graph_replanner.py',          # 21 s
+    'test_node_stability_monitor.py',   # 12 s
+    'test_robustness_nodes.py',         # 12 s (the coarse synergies)
+    'test_biometric.py',                # 10 s
+    'test_graph_margins.py',            # 10 s
+    'test_colcon_build.py',             # 8 s
+    'test_replanning.py',               # 6 s
+    'test_node_plant_simulator.py',     # 5 s
+    'test_flake8.py',                   # 4 s
+    'test_synergy_replanner.py',        # 4 s
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list) -> None:
+    """Run the files of LONGEST_FIRST first, in its order (each file's own order kept)."""
+    rank = {name: k for k, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 @pytest.fixture
 def rclpy_context() -> Iterator[object]:
     """Yield a fresh initialised rclpy Context, shut down afterwards (as launch_ros tests do)."""

@@ -191,13 +191,13 @@ def test_rolling_placement_against_finite_differences(bm, prog):
         assert np.linalg.norm(p_id[:2] - p_fd) < 2e-4, (phase, p_id, p_fd)
 
 
-def test_eq_46_scales_the_step_and_time(bm):
+def test_eq_46_scales_the_step_and_time(bm, prog):
     """Eq. 46: S scales every external leg angle, T the time; the step grows with S."""
     spec = load_gait('level')
     p08, p12 = (BiometricProgram(bm, spec, S=S) for S in (0.8, 1.2))
     p_slow = BiometricProgram(bm, spec, S=1.0, T=2.0)
     assert p08.step < p12.step
-    base = BiometricProgram(bm, spec)
+    base = prog                       # BiometricProgram(bm, spec): the module's, built once
     u = np.linspace(0, 1, 50, endpoint=False)
     # the same geometry at another period: angles equal at equal phase, speed halves
     assert np.allclose(p_slow.legs_all(u * 2.0)[0], base.legs_all(u * base.T)[0], atol=1e-9)

@@ -39,7 +39,13 @@ def bm():
 
 
 @pytest.fixture(scope='module')
-def solved(bm, tmp_path_factory, level_synergies):
+def level_prog(bm):
+    """Return the level gait's kinematic program at S = 1, T = T0 (built once: about 2 s)."""
+    return make_program(bm, load_gait('level'))
+
+
+@pytest.fixture(scope='module')
+def solved(bm, tmp_path_factory, level_synergies, level_prog):
     """Synthesize every case once; store each synergy to disk and read it back.
 
     The level gait at S = 1 is the session's (conftest.level_synergies, also walked by the
@@ -51,7 +57,7 @@ def solved(bm, tmp_path_factory, level_synergies):
     for kind, S, T in CASES:
         if (kind, S, T) == ('level', 1.0, None):
             syn = Synergy.load(level_synergies[1.0])
-            prog = make_program(bm, load_gait('level'))
+            prog = level_prog
             y0[kind] = syn.meta['Y0']
             out[(kind, S, T)] = (syn, prog)
             continue
@@ -180,9 +186,9 @@ def test_infeasible_request_gives_a_clear_error(bm):
         synthesize_gait(bm, 'level', 3.0, 1.0)
 
 
-def test_half_step_map_is_the_papers_residual(bm):
+def test_half_step_map_is_the_papers_residual(bm, level_prog):
     """The residual of eq. 15 is Y0 - eta Y^T for the half-step map (a short check)."""
-    prog = make_program(bm, load_gait('level'))
+    prog = level_prog
     hs = HalfStep(bm, prog)
     y0 = np.array([0.01, 0.02, 0.0, 0.0])
     r = hs.residual(y0)

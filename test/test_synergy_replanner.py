@@ -277,9 +277,11 @@ def test_node_sends_the_plan_and_counts_bad_messages(library, rclpy_context, spi
                        (bad_cmd, cmd)):
             pub.publish(m)
         assert spin_until(ex, lambda: node.counters['rejected_messages'] >= 4)
-        for t in np.arange(0.0, 0.6, 0.002):
+        # one state at a time, each taken before the next: a burst of 300 overflows the queues
+        # (depth 100), the node then takes about 250 and the wait below ran to its time-out
+        for k, t in enumerate(np.arange(0.0, 0.6, 0.002)):
             states.publish(_state(motion, float(t)))
-            ex.spin_once(timeout_sec=0.0)
+            spin_until(ex, lambda: node.block.counters['ticks'] > k)
         spin_until(ex, lambda: len(got) >= 3 and node.block.counters['ticks'] >= 300)
         assert len(got) >= 3, (len(got), node.block.counters, node.counters)
     finally:
