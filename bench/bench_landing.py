@@ -24,7 +24,7 @@ and how much of it each part of the state explains: the measured state with one 
 to the program's (the pelvis position, the pelvis orientation, each joint); the pelvis pitch
 error; (3) the rear foot's ankle (the stance leg of the step that ends): tracking error,
 torque and planned load, and the rear foot's pad forces, at times before the strike.
-Writes docs/bench/landing.md (or --out).  Usage (about 1 min on 2 cores):
+Writes docs/bench/landing.md (or --out).  Usage (about 5 s on 2 cores):
 
     python bench/bench_landing.py [--synergy out/synergy/level/synergy.npz] [--seconds 12]
 """
@@ -48,6 +48,7 @@ def walk(args: tuple) -> dict:
     from scipy.spatial.transform import Rotation
 
     from biped_control.plant import simulation
+    from biped_control.blocks.program import LoadFeedforward
     from biped_control.plant.model import BipedModel, COORDS
     from biped_control.run import control_loop as cl
     from biped_control.synergy_file import Synergy
@@ -78,14 +79,8 @@ def walk(args: tuple) -> dict:
     def pitch(qpos):
         w, x, y, z = qpos[3:7]
         return float(Rotation.from_quat([x, y, z, w]).as_euler('ZYX', degrees=True)[1])
-    t, half = res['t'], syn.period / 2
-    n = len(syn.t)
-
-    def load(tt):
-        u = tt % syn.period
-        i = int(np.searchsorted(syn.t, u, side='right')) - 1
-        w = (u - syn.t[i]) / (syn.t[1] - syn.t[0])
-        return (1 - w) * syn.loads[i] + w * syn.loads[(i + 1) % n]
+    t, half, dt = res['t'], syn.period / 2, res['control_dt']
+    planned = LoadFeedforward(syn)          # the loads K_j carries (F_L, eq. 28's drives)
     out = {'compensation': compensation, 'strike': {}, 'rear': {}}
     strikes = [k for k in range(int(1.0 / half) + 1, int(t[-1] / half))]
     for ms in BEFORE_MS:
@@ -94,7 +89,7 @@ def walk(args: tuple) -> dict:
             i = int(np.argmin(np.abs(t - (k * half + ms / 1000.0))))
             land, rear_side = ('r', 'l') if k % 2 else ('l', 'r')
             pad = 3 if land == 'r' else 0
-            kin.reset_from_synergy(syn, float(t[i]) + 0.002, settle=True)
+            kin.reset_from_synergy(syn, float(t[i]) + dt, settle=True)   # the tick's end
             qp, qm = d.qpos.copy(), states[i]
             hm = heel(qm, pad)
             rise.append(hm - heel(qp, pad))
@@ -106,7 +101,7 @@ def walk(args: tuple) -> dict:
             ja = COORDS.index(f'{rear_side}_ankle_pitch')
             f = res['forces'][i][(0 if rear_side == 'l' else 3):][:3]
             rear.append((np.degrees(res['q'][i, ja] - res['q_ref'][i, ja]), res['torques'][i, ja],
-                         load(t[i] + 0.002)[ja], *f))
+                         planned.loads(float(t[i]) + dt)[0][ja], *f))
         out['strike'][ms] = {'rise_mm': 1000 * float(np.mean(rise)),
                              'pelvis_pitch_deg': float(np.mean(pel)),
                              'parts_mm': {p: 1000 * float(np.mean(v)) for p, v in contrib.items()}}
