@@ -317,7 +317,8 @@ class GyroCompensation:
     ``xi_s = pitch_trunk - B_a[4, :8] phi``; the parallelogram keeps the pelvis parallel to the
     anchor foot in the frontal plane, so ``xi_f = roll_trunk``; the rates likewise from the
     gyro (world angular velocity ``R omega_site``).  The ideal synergy is
-    ``beta° = B_a phi°`` (``xi = 0``).  Then eq. 24 gives beta''(t1) and
+    ``beta° = B_a (phi°, xi°)``, with the program's own tipping xi° in the angles and rates
+    (below; its acceleration is left out).  Then eq. 24 gives beta''(t1) and
     ``dM = A(t) B_a^-1 (beta''(t1) - beta°''(t1))`` (eq. 30 as corrected in compensation.py),
     with A(t) interpolated along the synergy.
 
