@@ -23,8 +23,9 @@ height against the program's (the program placed by Plant.reset_from_synergy wit
 and how much of it each part of the state explains: the measured state with one part put back
 to the program's (the pelvis position, the pelvis orientation, each joint); the pelvis pitch
 error; (3) the rear foot's ankle (the stance leg of the step that ends): tracking error,
-torque and planned load, and the rear foot's pad forces, at times before the strike.
-Writes docs/bench/landing.md (or --out).  Usage (about 5 s on 2 cores):
+torque and planned load, and the rear foot's pad forces, at times before the strike;
+(4) the program's own tipping xi° and what the gyro path (eq. 25) does with and without it.
+Writes docs/bench/landing.md (or --out).  Usage (about 12 s on 2 cores):
 
     python bench/bench_landing.py [--synergy out/synergy/level/synergy.npz] [--seconds 12]
 """
@@ -110,6 +111,57 @@ def walk(args: tuple) -> dict:
     return out
 
 
+def programmed_tipping(path: str) -> dict:
+    """Return the program's own tipping and what the gyro path does without it.
+
+    xi° (compensation.nominal_tipping) by contact phase; the largest compensating moment
+    (gain 0.3, eq. 25 as printed) on the program in the heel and toe phases with xi° and with
+    xi° = 0 (the plant placed on the program at every 5th sample); and the fall time of the
+    reference loop with the gyro path in each case, and with ``deviations='tipping'``.
+    """
+    from biped_control.blocks import compensation as comp
+    from biped_control.blocks.program import FunctionGenerators
+    from biped_control.plant.model import BipedModel
+    from biped_control.plant.simulation import Plant
+    from biped_control.run import control_loop as cl
+    from biped_control.synergy_file import CONTACT_CODES, Synergy
+    syn = Synergy.load(path)
+    g, fg, plant = comp.GyroCompensation(syn), FunctionGenerators(syn), Plant(BipedModel())
+    xi, _ = g.nominal_tipping()
+    codes = syn.contact[:, 0]
+    out = {'xi_deg': {name: [float(np.degrees(xi[codes == c, 0]).min()),
+                             float(np.degrees(xi[codes == c, 0]).max())]
+                      for name, c in (('heel', CONTACT_CODES['heel']),
+                                      ('sole', CONTACT_CODES['sole']),
+                                      ('toe', CONTACT_CODES['toe']))}}
+    zero = comp.GyroCompensation(syn)
+    zero._nominal = (np.zeros_like(xi), np.zeros_like(xi))
+    with_nom, without = [], []
+    for k in range(0, len(syn.t), 5):
+        if int(codes[k]) not in (CONTACT_CODES['heel'], CONTACT_CODES['toe']):
+            continue
+        t = float(syn.t[k])
+        plant.reset_from_synergy(syn, t, settle=False)
+        q, dq = plant.joint_state()
+        gyro, _, quat = plant.imu()
+        a = fg.anchor(t)
+        with_nom.append(np.abs(g.moments(t, a, q, dq, gyro, quat, fg, t)).max())
+        without.append(np.abs(zero.moments(t, a, q, dq, gyro, quat, fg, t)).max())
+    out['dM_max_Nm'] = {'with': float(np.max(with_nom)), 'without': float(np.max(without)),
+                        'without_median': float(np.median(without))}
+    walks = {'both': cl.run(syn, 10.0, compensation='gyro')['t_fall']}
+    keep = comp.GyroCompensation.nominal_tipping
+    comp.GyroCompensation.nominal_tipping = lambda self: (np.zeros((len(syn.t), 2)),) * 2
+    try:
+        walks['both, xi° = 0'] = cl.run(syn, 10.0, compensation='gyro')['t_fall']
+    finally:
+        comp.GyroCompensation.nominal_tipping = keep
+    walks['tipping'] = cl.run(syn, 10.0, compensation='gyro', comp_params=comp.CompensationParams(
+        deviations='tipping'))['t_fall']
+    out['t_fall_s'] = {k: float(v) for k, v in walks.items()}
+    return out
+
+
 def main() -> None:
     """Write the tables."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -122,9 +174,12 @@ def main() -> None:
     from biped_control.synergy_file import Synergy
     bound = planned_validity(Synergy.load(args.synergy), BipedModel())
     with ProcessPoolExecutor(2) as ex:
+        tip = ex.submit(programmed_tipping, args.synergy)
         runs = list(ex.map(walk, [(args.synergy, args.seconds, c)
                                   for c in ('none', 'transducer')]))
-    lines = ['# The landing heel and the transducer method\'s bound (issue 8, contact)', '',
+        tip = tip.result()
+    lines = ['# The landing heel, the transducer method\'s bound, the programmed tipping',
+             '',
              f'`python bench/bench_landing.py --seconds {args.seconds:g}` on `{args.synergy}` '
              '(the reference loop, lock-step, 500 Hz).', '',
              '## What the program allows the transducer method', '',
@@ -163,6 +218,17 @@ def main() -> None:
             lines.append(f'| {ms} | {e:+.3f} | {tq:.1f} | {fl:.1f} | {fa:.0f}, {fb:.0f}, '
                          f'{fc:.0f} |')
         lines.append('')
+    fall = ', '.join(f'{k}: ' + ('upright' if v != v else f'falls at {v:.2f} s')
+                     for k, v in tip['t_fall_s'].items())
+    lines += ['## The program\'s own tipping and the gyro path', '',
+              'The anchor foot\'s tipping xi_s that the IMU reads on the program '
+              '(compensation.nominal_tipping), by contact phase [deg]: '
+              + ', '.join(f'{k} {a:+.2f} to {b:+.2f}' for k, (a, b) in tip['xi_deg'].items())
+              + '. The largest compensating moment of the gyro path (eq. 25 as printed, gain '
+              f'0.3) on the program in the heel and toe phases: {tip["dM_max_Nm"]["with"]:.1e} '
+              f'N m against the program\'s tipping, {tip["dM_max_Nm"]["without"]:.0f} N m '
+              f'(median {tip["dM_max_Nm"]["without_median"]:.0f}) against xi° = 0. The '
+              f'reference loop with the gyro path, 10 s: {fall}.', '']
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text('\n'.join(lines))
     print('\n'.join(lines))

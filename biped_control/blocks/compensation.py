@@ -223,7 +223,8 @@ class CompensationParams:
     written: the measured joint angles and the anchor foot's tipping xi_s, xi_f from the
     gyroscope, taken against the program's own tipping, GyroCompensation), ``'tipping'``
     (the programmed joint angles and the measured xi: only the part of the external deviation
-    the internal coordinates do not explain; the level gait falls with it within 1.2 s) or
+    the internal coordinates do not explain; the level gait falls with it within 1.2 s,
+    docs/bench/landing.md) or
     ``'internal'`` (the measured joint angles with xi = 0: then ``B^-1 d(beta'')`` is eq. 24
     applied to the internal errors and ``dM = A d(phi'')`` is an inertia-weighted correction
     of the internal synergy with the support-phase inertia matrix A(t), the paper's
@@ -328,7 +329,8 @@ class GyroCompensation:
     taken against the program's (:func:`nominal_tipping`, the same reading on the program
     placed in its contact phase): ``xi - xi°(t)``, ``xi' - xi°'(t)``, interpolated between
     the synergy's samples.  Without it eq. 24 demands that the programmed roll be undone, and
-    with ``deviations='both'`` the level gait falls within 1.4 s (docs/equations.md, eq. 25).
+    with ``deviations='both'`` the level gait falls within 1.4 s (python
+    bench/bench_landing.py, docs/bench/landing.md).
     ``bm`` is the biped the synergy was made for (default: config/biped.yaml's); the
     program's tipping is computed by :meth:`nominal_tipping` once, at the first call.
     """
