@@ -25,6 +25,7 @@ being published, the tick latency p99 (joint_states out to the last command in).
 idle machine; writes docs/bench/realtime.md (or --out).  Usage (about 35 min):
 
     python bench/bench_realtime.py [--seconds 60] [--runs 10] [--process-runs 3]
+        [--compensation none|gyro|transducer|auto] [--out FILE]
 """
 
 import argparse
@@ -40,12 +41,15 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_once(folder: Path, seconds: float, mode: str, period: float, bank: bool) -> dict:
+def run_once(folder: Path, seconds: float, mode: str, period: float, bank: bool,
+             compensation: str | None = None) -> dict:
     """Run the graph once in real time; return its summary.json."""
     g = yaml.safe_load((ROOT / 'config' / 'graph.yaml').read_text())
     out = folder / f'{mode}-{period:g}-{bank}'
     g['graph'].update(timing='realtime', mode=mode, control_period=period, duration=seconds,
                       servo_bank=bank, out=str(out))
+    if compensation is not None:
+        g['graph']['compensation'] = compensation
     cfg = folder / 'graph.yaml'
     cfg.write_text(yaml.safe_dump(g))
     subprocess.run([sys.executable, '-m', 'biped_control.run.launch_graph', '--config',
@@ -60,8 +64,12 @@ def main() -> None:
     ap.add_argument('--seconds', type=float, default=60.0)
     ap.add_argument('--runs', type=int, default=10)
     ap.add_argument('--process-runs', type=int, default=3)
+    ap.add_argument('--compensation', default=None,
+                    choices=['none', 'gyro', 'transducer', 'auto'],
+                    help="the compensator's path instead of config/graph.yaml's")
     ap.add_argument('--out', default='docs/bench/realtime.md')
     args = ap.parse_args()
+    comp = args.compensation
     cases = [('composed, 500 Hz, servo bank (shipped)', 'composed', 0.002, True, args.runs),
              ('processes, 250 Hz, servo bank (shipped)', 'processes', 0.004, True,
               args.process_runs),
@@ -71,7 +79,9 @@ def main() -> None:
               args.process_runs)]
     lines = ['# The shipped graph in real time (issue 8)', '',
              f'`python bench/bench_realtime.py --seconds {args.seconds:g} --runs {args.runs} '
-             f'--process-runs {args.process_runs}`: config/graph.yaml with `timing: realtime`, '
+             f'--process-runs {args.process_runs}'
+             + (f' --compensation {comp}' if comp else '')
+             + '`: config/graph.yaml with `timing: realtime`, '
              f'{args.seconds:g} s per run, the whole Fig. 18 and the recorder. The plant follows '
              'the wall clock (it steps the ticks that were due when the executor comes late: '
              'overrun). Run on an idle machine (2 cores).', '',
@@ -79,7 +89,10 @@ def main() -> None:
              '|---|---|---|---|---|']
     with tempfile.TemporaryDirectory() as tmp:
         for name, mode, period, bank, n in cases:
-            res = [run_once(Path(tmp), args.seconds, mode, period, bank) for _ in range(n)]
+            if comp is not None:
+                name = name.replace('(shipped)', f'(compensation: {comp})')
+            res = [run_once(Path(tmp), args.seconds, mode, period, bank, comp)
+                   for _ in range(n)]
             up = sum(not r.get('fallen', True) and r.get('sim_time', 0) >= args.seconds - 1e-6
                      for r in res)
             rtf = [r['real_time_factor'] for r in res if r.get('real_time_factor')]
@@ -91,7 +104,7 @@ def main() -> None:
                          f'{rng([100 * o for o in over], "{:.1f}")} % | '
                          f'{rng(p99, "{:.1f}")} |')
             print(lines[-1], flush=True)
-            if name.endswith('(shipped)') and rtf:
+            if name.endswith(')') and 'servo bank' in name and rtf:
                 print(f'   median real-time factor {np.median(rtf):.3f}', flush=True)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text('\n'.join(lines) + '\n')
