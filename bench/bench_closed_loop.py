@@ -25,21 +25,29 @@ biped_control.run.control_loop.run, lock-step, deterministic; the synergy of `ba
 * ``mass``: 60 s with every segment mass of the plant 5 and 10 % above and below the model's,
   without and with the load estimate (control_loop.run's ``load_estimate``, 0.3 s);
 * ``push``: the largest trunk push (0.1 s, sagittal +x and lateral +y, at four phases of the
-  step) survived for 3 s, by bisection, with each compensation mode.
+  step) survived for 3 s, by bisection, with each compensation mode;
+* ``damping``: the compensating block's weights of eq. 19 and its gain against pushes and
+  delay: for each row (path, gain, c0 = w^2, c1 = 2 zeta w), 60 s lock-step and 60 s with
+  5 ms of sensor delay, and the pushes by a monotone sweep in 6.25 N steps (the largest
+  magnitude below which every step of the sweep survives 3 s; bisection assumes a
+  monotone outcome, which this biped does not have).
 
 Writes docs/bench/closed_loop.json and .md (or --out).  Usage:
 
-    python bench/bench_closed_loop.py [--sections long latency mass push] [--seconds 600]
+    python bench/bench_closed_loop.py [--sections long latency mass push damping] [--seconds 600]
 """
 
 import argparse
 import json
+import math
+from multiprocessing import Pool
 from pathlib import Path
 import sys
 import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from biped_control.blocks.compensation import CompensationParams  # noqa: E402
 from biped_control.run import control_loop as cl  # noqa: E402
 from biped_control.synthesis.synergy import Synergy  # noqa: E402
 
@@ -130,6 +138,53 @@ def section_push(syn, start=2.0):
     return out
 
 
+#: (label, path, gain, w / 2 pi in Hz, zeta): the shipped weights first, then more damping
+DAMPING_ROWS = (('none', 'none', 0.3, 0.5, 0.8),
+                ('transducer, shipped (0.3, 0.5 Hz, zeta 0.8)', 'transducer', 0.3, 0.5, 0.8),
+                ('auto, shipped weights (0.3, 0.5 Hz, zeta 0.8)', 'auto', 0.3, 0.5, 0.8),
+                ('auto, 0.3, 0.5 Hz, zeta 1.2', 'auto', 0.3, 0.5, 1.2),
+                ('auto, 0.4, 0.5 Hz, zeta 1.0', 'auto', 0.4, 0.5, 1.0),
+                ('auto, 0.5, 0.5 Hz, zeta 1.5', 'auto', 0.5, 0.5, 1.5))
+SWEEP_STEP, SWEEP_MAX = 6.25, 150.0
+
+
+def _weights(gain, f_hz, zeta):
+    w = 2.0 * math.pi * f_hz
+    return CompensationParams(c0=w * w, c1=2.0 * zeta * w, gain=gain)
+
+
+def _sweep(syn, mode, cp, t_push, direction):
+    """Return the largest magnitude of the sweep below which every step survived 3 s."""
+    f = SWEEP_STEP
+    while f <= SWEEP_MAX:
+        res = cl.run(syn, t_push + 3.0, compensation=mode, comp_params=cp,
+                     push=cl.Push(t_push, 'trunk', tuple(f * d for d in direction), 0.1))
+        if res['fallen']:
+            break
+        f += SWEEP_STEP
+    return f - SWEEP_STEP
+
+
+def _damping_row(args):
+    synergy, (label, mode, gain, f_hz, zeta), start = args
+    syn = Synergy.load(synergy)
+    cp = _weights(gain, f_hz, zeta)
+    row = {'lockstep': figures(cl.run(syn, 60.0, compensation=mode, comp_params=cp)),
+           'delay 5 ms': figures(cl.run(syn, 60.0, compensation=mode, comp_params=cp,
+                                        sensor_delay=0.005))}
+    half = 0.5 * syn.period
+    for name, d in (('sagittal', (1.0, 0.0, 0.0)), ('lateral', (0.0, 1.0, 0.0))):
+        row[name] = [_sweep(syn, mode, cp, start + k * half / 4, d) for k in range(4)]
+    print(f'damping {label}: {row["sagittal"]} {row["lateral"]}', flush=True)
+    return label, row
+
+
+def section_damping(synergy, start=2.0, workers=2):
+    """The weights of eq. 19 and the gain against pushes and delay (DAMPING_ROWS)."""
+    with Pool(workers) as pool:
+        return dict(pool.map(_damping_row, [(synergy, r, start) for r in DAMPING_ROWS]))
+
+
 def markdown(results: dict) -> str:
     """Return the results as Markdown tables."""
     lines = ['# Closed loop of Fig. 18 (reference loop, lock-step)', '',
@@ -163,6 +218,33 @@ def markdown(results: dict) -> str:
         for mode, row in results['push'].items():
             lines.append(f'| {mode} | ' + ' | '.join(f'{row[c]:.0f}' for c in cols) + ' |')
         lines.append('')
+    if 'damping' in results:
+        rows = results['damping']
+        base = rows['none']
+        lines.extend(['## The weights of eq. 19 against pushes and delay', '',
+                      'Each row 60 s lock-step and 60 s with 5 ms of sensor delay (walked s, '
+                      'ticks without ground force, CoP median cm), then the pushes (0.1 s on '
+                      'the trunk at four phases of the step, N): a monotone sweep in '
+                      f'{SWEEP_STEP:g} N steps, the largest magnitude below which every step '
+                      'survived 3 s; the sums against feedforward alone (none).', '',
+                      '| row | lock-step | 5 ms delay | sagittal | lateral | '
+                      'against none: sagittal, lateral; both |',
+                      '|---|---|---|---|---|---|'])
+
+        def walk(f):
+            return (f'{f["walked_s"]:.0f} s, {f["no_force_ticks"]}, '
+                    f'{100 * f["cop_err_median_m"]:.2f}')
+
+        def ratio(r, keys):
+            return sum(sum(r[k]) for k in keys) / sum(sum(base[k]) for k in keys)
+
+        for label, r in rows.items():
+            lines.append(f'| {label} | {walk(r["lockstep"])} | {walk(r["delay 5 ms"])} | '
+                         + ' | '.join(' / '.join(f'{x:.0f}' for x in r[k])
+                                      for k in ('sagittal', 'lateral'))
+                         + f' | {ratio(r, ["sagittal"]):.1f}x, {ratio(r, ["lateral"]):.1f}x; '
+                         f'{ratio(r, ["sagittal", "lateral"]):.1f}x |')
+        lines.append('')
     return '\n'.join(lines)
 
 
@@ -185,7 +267,8 @@ def main(argv=None):
     for sec in a.sections:
         fn = {'long': lambda: section_long(syn, a.seconds),
               'latency': lambda: section_latency(syn), 'mass': lambda: section_mass(syn),
-              'push': lambda: section_push(syn)}[sec]
+              'push': lambda: section_push(syn),
+              'damping': lambda: section_damping(a.synergy)}[sec]
         results[sec] = fn()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix('.json').write_text(json.dumps(results, indent=2, default=float))
