@@ -89,6 +89,8 @@ def main() -> None:
              '|---|---|---|---|---|']
     with tempfile.TemporaryDirectory() as tmp:
         for name, mode, period, bank, n in cases:
+            if n == 0:
+                continue
             if comp is not None:
                 name = name.replace('(shipped)', f'(compensation: {comp})')
             res = [run_once(Path(tmp), args.seconds, mode, period, bank, comp)
