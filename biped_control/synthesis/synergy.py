@@ -279,7 +279,7 @@ def _solve(hs: HalfStep, y0, max_gradient: int, hist: list) -> tuple:
     if ng:                          # the local method works at the full tolerance
         r, yT, J = evaluate(y)
     fresh = False
-    if D is None:
+    if D is None and J >= o.j_tol:  # (a start already within j_tol needs no matrix)
         D, _ = hs.sensitivity(y, yT)
         fresh = True
     while J >= o.j_tol and nn < o.max_newton:
