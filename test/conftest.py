@@ -160,7 +160,11 @@ def level_file(level_synergies):
 
 @pytest.fixture(scope='session')
 def synergy_file(tmp_path_factory):
-    """Synthesize a coarse level-gait synergy once per session; return its path."""
+    """Synthesize a coarse level-gait synergy once per session; return its path.
+
+    The solve (from rest) does not depend on the samples per half step: test_synergy's
+    level_flat synergy at full resolution starts from this one's Y0.
+    """
     from biped_control.synthesis.gait import KinematicProgram, load_gait
     from biped_control.plant.model import BipedModel
     from biped_control.synthesis.synergy import synthesize
@@ -175,19 +179,33 @@ def synergy_file(tmp_path_factory):
 
 
 @pytest.fixture(scope='session')
-def synergy09_file(tmp_path_factory):
-    """Synthesize a coarse level-gait synergy at S = 0.9 (a gait_command's target)."""
+def coarse09(tmp_path_factory):
+    """Synthesize a coarse level-gait synergy at S = 0.9 from rest; return its folder.
+
+    It holds the synergy, ``level_S0.9.npz``, and the solver's report that synthesize
+    returned with it (``SolveReport.as_dict()``), ``report.json`` (test_synergy checks that
+    the synergy's meta carries it).
+    """
+    import json
+
     from biped_control.synthesis.gait import KinematicProgram, load_gait
     from biped_control.plant.model import BipedModel
     from biped_control.synthesis.synergy import synthesize
 
     def make(folder):
         bm = BipedModel()
-        syn, _ = synthesize(bm, KinematicProgram(bm, load_gait('level_flat'), S=0.9),
-                            samples_per_half=60)
+        syn, rep = synthesize(bm, KinematicProgram(bm, load_gait('level_flat'), S=0.9),
+                              samples_per_half=60)
         syn.save(folder / 'level_S0.9.npz')
+        (folder / 'report.json').write_text(json.dumps(rep.as_dict()))
 
-    return _shared_folder(tmp_path_factory, 'coarse09', make) / 'level_S0.9.npz'
+    return _shared_folder(tmp_path_factory, 'coarse09', make)
+
+
+@pytest.fixture(scope='session')
+def synergy09_file(coarse09):
+    """Return the coarse level-gait synergy at S = 0.9 (a gait_command's target)."""
+    return coarse09 / 'level_S0.9.npz'
 
 
 @pytest.fixture

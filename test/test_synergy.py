@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from biped_control.synthesis.gait import KinematicProgram, load_gait, make_program
+from biped_control.synthesis.gait import load_gait, make_program
 from biped_control.plant.model import BipedModel, COORDS
 from biped_control.synthesis.synergy import (CONTACT_NAMES, ETA, HalfStep, Synergy,
-                                             SynthesisError, synthesize)
+                                             SynthesisError)
 from biped_control.synthesis.synthesize import fig7_case, synthesize_gait
 from biped_control.synthesis.zmp import ZmpDynamics
 
@@ -45,15 +45,18 @@ def level_prog(bm):
 
 
 @pytest.fixture(scope='module')
-def solved(bm, tmp_path_factory, level_synergies, level_prog):
-    """Synthesize every case once; store each synergy to disk and read it back.
+def solved(bm, tmp_path_factory, level_synergies, level_prog, synergy_file):
+    """Synthesize every case once (500 samples per half step); store each to disk, read it back.
 
     The level gait at S = 1 is the session's (conftest.level_synergies, also walked by the
-    graph tests).
+    graph tests).  level_flat starts from the Y0 of the session's coarse level_flat synergy
+    (conftest.synergy_file, 60 samples per half step): that is this same solve from rest (the
+    samples do not enter it), so the repeatability solver finds J within tolerance at its
+    start and the synergy is the one a synthesis from rest gives, at full resolution.
     """
     out = {}
     folder = tmp_path_factory.mktemp('syn')
-    y0 = {}
+    y0 = {'level_flat': Synergy.load(synergy_file).meta['Y0']}
     for kind, S, T in CASES:
         if (kind, S, T) == ('level', 1.0, None):
             syn = Synergy.load(level_synergies[1.0])
@@ -113,7 +116,12 @@ def test_motion_is_plausible(bm, solved, case):
 
 @pytest.mark.slow
 def test_reintegration_reproduces_the_stored_synergy(bm, solved):
-    """Integrate eq. 1 again from the stored Y0 with another method: same psi, theta."""
+    """Integrate eq. 1 again from the stored Y0 with another method: same psi, theta.
+
+    The synthesis integrates with DOP853 (explicit Runge-Kutta); this check with LSODA
+    (multistep Adams / BDF) at the same tolerances, at the 500 stored samples per half step
+    (it agrees to about 1e-9 rad, the bounds are 1e-6 rad and 1e-7 for the mirror image).
+    """
     syn, prog = solved[('level', 1.0, None)]
     hs = HalfStep(bm, prog)
     n_h = len(syn.t) // 2
@@ -123,7 +131,7 @@ def test_reintegration_reproduces_the_stored_synergy(bm, solved):
         hs.pivot = ph                 # the anchor's contact phase on this piece
         sel = (th >= a) & (th < b)
         y_start = ys[-1][1] if ys else np.array(syn.meta['Y0'])
-        sol = solve_ivp(hs.rhs, (a, b), y_start, method='Radau', rtol=1e-10, atol=1e-12,
+        sol = solve_ivp(hs.rhs, (a, b), y_start, method='LSODA', rtol=1e-10, atol=1e-12,
                         dense_output=True)
         assert sol.success
         ys.append((sol.sol(th[sel]).T, sol.y[:, -1]))
@@ -196,9 +204,14 @@ def test_half_step_map_is_the_papers_residual(bm, level_prog):
     assert np.allclose(r, [y0[0] + yT[0], y0[1] - yT[1], y0[2] + yT[2], y0[3] - yT[3]])
 
 
-def test_synthesize_reports_iterations(bm):
-    """The solver report carries the paper's gradient and Newton iteration counts and J."""
-    prog = KinematicProgram(bm, load_gait('level_flat'), S=0.8)
-    syn, rep = synthesize(bm, prog, samples_per_half=40)
-    assert rep.J < 1e-8 and rep.newton_iterations >= 1
-    assert syn.meta['solver']['gradient_iterations'] == rep.gradient_iterations
+def test_synthesize_reports_iterations(coarse09):
+    """The solver report carries the paper's gradient and Newton iteration counts and J.
+
+    On the session's coarse level_flat synergy at S = 0.9 (conftest.coarse09: synthesize
+    from rest at 60 samples per half step, its report as synthesize returned it).
+    """
+    import json
+    rep = json.loads((coarse09 / 'report.json').read_text())     # SolveReport.as_dict()
+    syn = Synergy.load(coarse09 / 'level_S0.9.npz')
+    assert rep['J'] < 1e-8 and rep['newton_iterations'] >= 1
+    assert syn.meta['solver']['gradient_iterations'] == rep['gradient_iterations']
