@@ -398,6 +398,11 @@ class LegProgram:
         ``t`` may be a scalar (each of shape (6,)) or an array (each of shape (n, 6)).
         """
         tt = np.asarray(t, dtype=float)
+        if tt.ndim == 0:            # the integrator's case: the same arithmetic, less overhead
+            ph = np.array((tt, tt + self.half))[:, None] * self._k                  # (2, K)
+            x = np.concatenate([np.cos(ph), np.sin(ph)], axis=-1) @ self._W + self._w0
+            x = x.reshape(18)[_LEGS_ORDER]
+            return x[0], x[1], x[2]
         # left, right (half a period later); each leg's (hip, knee, ankle) with two derivatives
         ph = np.multiply.outer(np.stack([tt, tt + self.half], axis=-1), self._k)   # (..., 2, K)
         x = np.concatenate([np.cos(ph), np.sin(ph)], axis=-1) @ self._W + self._w0
