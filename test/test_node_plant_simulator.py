@@ -259,7 +259,10 @@ def test_realtime_steps_the_ticks_due_by_the_wall_clock(rclpy_context, synergy_f
     plant._rt_t0 = time.perf_counter() - 3 * 0.02
     plant._on_realtime()
     assert plant.tick == 3 and plant.counters['overrun_ticks'] == 2
-    plant._on_realtime()                      # called again at once: nothing is due
+    # called again at once: nothing is due (tick 3 is due now; the origin is set again, so
+    # the first call's own run time, beyond half a tick on a loaded machine, does not count)
+    plant._rt_t0 = time.perf_counter() - 3 * 0.02
+    plant._on_realtime()
     assert plant.tick == 3 and plant.counters['overrun_ticks'] == 2
     assert plant.result()['overrun_ticks'] == 2
     plant.destroy_node()
