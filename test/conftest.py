@@ -85,28 +85,30 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 #: The test files that take longest, longest first, with their worker-seconds in
-#: ``bash .ci/test`` on 2 cores.  They run before the others (pytest_collection_modifyitems):
+#: ``bash .ci/test`` on 2 cores (idle-machine figures; the 2026 update scaled the previous ones
+#: by each file's measured CPU before and after, on a machine loaded by 2 other processes).
+#: They run before the others (pytest_collection_modifyitems):
 #: with ``--dist loadfile --no-loadscope-reorder`` (.ci/test) the workers take whole files in
 #: this order, so a long file never starts last and leaves one worker alone at the end.  The
 #: first two start together: test_synergy builds the session's level synergies while
 #: test_synthesize_cli needs none, so neither worker waits for the other's lock at the start.
 #: Files not listed follow in collection order; a wrong or stale list only costs time.
 LONGEST_FIRST = (
-    'test_synergy.py',                  # 73 s (the level synergies, five syntheses, Fig. 7)
+    'test_synergy.py',                  # 70 s (level and coarse synergies, 5 syntheses, Fig. 7)
     'test_synthesize_cli.py',           # 35 s
     'test_graph_processes.py',          # 43 s (and more than one core: its node processes)
-    'test_control_loop.py',             # 35 s (the 60 s walk)
-    'test_graph.py',                    # 30 s
-    'test_graph_replanner.py',          # 21 s
+    'test_control_loop.py',             # 33 s (the 60 s walk)
+    'test_graph.py',                    # 28 s
+    'test_graph_replanner.py',          # 20 s
     'test_node_stability_monitor.py',   # 12 s
-    'test_robustness_nodes.py',         # 12 s (the coarse synergies)
     'test_biometric.py',                # 10 s
     'test_graph_margins.py',            # 10 s
     'test_colcon_build.py',             # 8 s
     'test_replanning.py',               # 6 s
-    'test_node_plant_simulator.py',     # 5 s
+    'test_node_plant_simulator.py',     # 6 s
+    'test_synergy_replanner.py',        # 5 s
     'test_flake8.py',                   # 4 s
-    'test_synergy_replanner.py',        # 4 s
+    'test_robustness_nodes.py',         # 3 s (12 s when it builds the coarse synergies itself)
 )
 
 
