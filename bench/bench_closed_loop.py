@@ -180,7 +180,7 @@ def _damping_row(args):
 
 
 def section_damping(synergy, start=2.0, workers=2):
-    """The weights of eq. 19 and the gain against pushes and delay (DAMPING_ROWS)."""
+    """Run the rows of DAMPING_ROWS: eq. 19's weights and the gain against pushes, delay."""
     with Pool(workers) as pool:
         return dict(pool.map(_damping_row, [(synergy, r, start) for r in DAMPING_ROWS]))
 
