@@ -71,7 +71,7 @@ def test_sends_the_push_and_records_until_sigint(rclpy_context, tmp_path) -> Non
         pub = node.create_publisher(JointState, 'joint_states', QOS_CONTROL)
         ex = SingleThreadedExecutor(context=rclpy_context)
         ex.add_node(node)
-        end = time.monotonic() + 30.0
+        end = time.monotonic() + 90.0    # the process's start-up on a loaded machine (once 30 s)
         while (not pushes or not pub.get_subscription_count()) and time.monotonic() < end \
                 and proc.poll() is None:
             ex.spin_once(timeout_sec=0.05)
