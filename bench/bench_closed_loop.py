@@ -47,7 +47,10 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import numpy as np  # noqa: E402
+
 from biped_control.blocks.compensation import CompensationParams  # noqa: E402
+from biped_control.plant.model import BipedModel  # noqa: E402
 from biped_control.run import control_loop as cl  # noqa: E402
 from biped_control.synthesis.synergy import Synergy  # noqa: E402
 
@@ -165,11 +168,36 @@ def _sweep(syn, mode, cp, t_push, direction):
     return f - SWEEP_STEP
 
 
+def landing_figures(res: dict, syn, weight: float, share: float = 0.02) -> dict:
+    """Return when the program's new anchor foot takes the load, and eq. 30's work before it.
+
+    For every half step of the run after the first: the delay from the programmed anchor
+    switch (the half-step boundary) to the first tick at which that foot carries ``share`` of
+    the ``weight`` [N]; and the share of the compensating moments' sum |dM| (over all drives
+    and ticks) that falls on ticks where the program's anchor foot carries less than that.
+    """
+    t, ka, f = res['t'], res['anchor'], res['forces']
+    load = np.array([f[i, 3 * ka[i]:3 * ka[i] + 3].sum() for i in range(len(t))])
+    low = load < share * weight
+    half = 0.5 * syn.period
+    delays = []
+    for k in range(1, int(t[-1] / half)):
+        i = np.searchsorted(t, k * half - 1e-9)
+        j = i + int(np.argmax(~low[i:])) if np.any(~low[i:]) else len(t)
+        if j < len(t) and t[j] < (k + 1) * half:
+            delays.append(t[j] - t[i])
+    dm = np.abs(res['dM']).sum(axis=1)
+    return {'landing_delay_ms': 1000 * float(np.median(delays)) if delays else math.nan,
+            'unloaded_dM_share': float(dm[low].sum() / dm.sum()) if dm.sum() else 0.0}
+
+
 def _damping_row(args):
     synergy, (label, mode, gain, f_hz, zeta), start = args
     syn = Synergy.load(synergy)
     cp = _weights(gain, f_hz, zeta)
-    row = {'lockstep': figures(cl.run(syn, 60.0, compensation=mode, comp_params=cp)),
+    lock = cl.run(syn, 60.0, compensation=mode, comp_params=cp)
+    weight = 9.81 * BipedModel().params.body_mass
+    row = {'lockstep': figures(lock), 'landing': landing_figures(lock, syn, weight),
            'delay 5 ms': figures(cl.run(syn, 60.0, compensation=mode, comp_params=cp,
                                         sensor_delay=0.005))}
     half = 0.5 * syn.period
@@ -227,9 +255,13 @@ def markdown(results: dict) -> str:
                       'the trunk at four phases of the step, N): a monotone sweep in '
                       f'{SWEEP_STEP:g} N steps, the largest magnitude below which every step '
                       'survived 3 s; the sums against feedforward alone (none).', '',
+                      'The last column, from the lock-step run: the median delay from the '
+                      "program's anchor switch to the new anchor foot carrying 2 % of the "
+                      "weight, and the share of eq. 30's sum |dM| spent before it (on a foot "
+                      'that carries nothing).', '',
                       '| row | lock-step | 5 ms delay | sagittal | lateral | '
-                      'against none: sagittal, lateral; both |',
-                      '|---|---|---|---|---|---|'])
+                      'against none: sagittal, lateral; both | landing ms; dM before it |',
+                      '|---|---|---|---|---|---|---|'])
 
         def walk(f):
             return (f'{f["walked_s"]:.0f} s, {f["no_force_ticks"]}, '
@@ -243,7 +275,10 @@ def markdown(results: dict) -> str:
                          + ' | '.join(' / '.join(f'{x:.0f}' for x in r[k])
                                       for k in ('sagittal', 'lateral'))
                          + f' | {ratio(r, ["sagittal"]):.1f}x, {ratio(r, ["lateral"]):.1f}x; '
-                         f'{ratio(r, ["sagittal", "lateral"]):.1f}x |')
+                         f'{ratio(r, ["sagittal", "lateral"]):.1f}x | '
+                         + (f'{r["landing"]["landing_delay_ms"]:.0f}; '
+                            f'{100 * r["landing"]["unloaded_dM_share"]:.0f} % |'
+                            if 'landing' in r else 'n/a |'))
         lines.append('')
     return '\n'.join(lines)
 
