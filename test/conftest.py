@@ -85,8 +85,8 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 #: The test files that take longest, longest first, with their worker-seconds in
-#: ``bash .ci/test`` on 2 cores (idle-machine figures; the 2026 update scaled the previous ones
-#: by each file's measured CPU before and after, on a machine loaded by 2 other processes).
+#: ``bash .ci/test`` on 2 cores (idle-machine figures, some estimated from each file's CPU time
+#: measured on a loaded machine).
 #: They run before the others (pytest_collection_modifyitems):
 #: with ``--dist loadfile --no-loadscope-reorder`` (.ci/test) the workers take whole files in
 #: this order, so a long file never starts last and leaves one worker alone at the end.  The
