@@ -14,8 +14,9 @@
 
 """Benchmark: whether the synergy replanner (eqs. 40-67) saves the biped from a push.
 
-The composed lock-step graph of config/graph.yaml (compensation: transducer) on the shipped
-level synergy, a trunk push of 0.1 s, for ``--seconds`` of sim time, three ways:
+The composed lock-step graph of config/graph.yaml (compensation: transducer, or
+``--compensation``) on the shipped level synergy, a trunk push of 0.1 s, for ``--seconds``
+of sim time, three ways:
 
 * ``none``: without the replanner (the compensating moments alone);
 * ``replanner``: with it (``graph.replanner``: the library, ``--threshold``);
@@ -28,6 +29,7 @@ push (``nominal``).  Prints one JSON line per run and writes them to --out.  Usa
 
     python bench/bench_replanner.py --library out/synergy/library/index.json
         --push=-30,0 --push=30,0 --at 1.6 [--oracle] [--seconds 8]
+        [--compensation none|gyro|transducer|auto] [--out FILE]
 """
 
 import argparse
@@ -44,12 +46,14 @@ from biped_control.synthesis.replanning import SynergyLibrary  # noqa: E402
 
 
 def walk(synergy: str, seconds: float, push=None, replanner=None, gait_change=None,
-         library=()) -> dict:
+         library=(), compensation=None) -> dict:
     """Run the composed graph once; return fallen, the replanner's record and the wall time."""
     cfg = load_graph_config(None)
     cfg.update(synergy_file=synergy, duration=seconds, bag=False, out='runs',
                push=push, replanner=replanner, gait_change=gait_change,
                synergy_library=list(library))
+    if compensation is not None:
+        cfg['compensation'] = compensation
     t0 = time.perf_counter()
     res = run_composed(cfg, log=lambda *a: None)
     rec = res.get('replanner') or {}
@@ -74,8 +78,12 @@ def main(argv=None) -> int:
     ap.add_argument('--threshold', type=float, default=0.02)
     ap.add_argument('--oracle', action='store_true', help='also the oracle (slow: one walk '
                     'per library synergy and push)')
+    ap.add_argument('--compensation', default=None,
+                    choices=['none', 'gyro', 'transducer', 'auto'],
+                    help="the compensator's path instead of config/graph.yaml's")
     ap.add_argument('--out', type=Path, default=Path('docs/bench/replanner.jsonl'))
     a = ap.parse_args(argv)
+    comp = {'compensation': a.compensation}
     a.push = a.push or ['-30,0', '30,0', '-70,0']
     rep = {'library': a.library, 'threshold': a.threshold}
     lib = SynergyLibrary.from_index(a.library)
@@ -84,12 +92,13 @@ def main(argv=None) -> int:
     def emit(row):
         print(json.dumps(row), flush=True)
         rows.append(row)
-    emit({'run': 'nominal', **walk(a.synergy, a.seconds, replanner=rep)})
+    emit({'run': 'nominal', **walk(a.synergy, a.seconds, replanner=rep, **comp)})
     for spec in a.push:
         fx, fy = (float(x) for x in spec.split(','))
         push = {'t': a.at, 'body': 'trunk', 'force': [fx, fy, 0.0]}
-        emit({'run': 'none', 'push': [fx, fy], **walk(a.synergy, a.seconds, push)})
-        emit({'run': 'replanner', 'push': [fx, fy], **walk(a.synergy, a.seconds, push, rep)})
+        emit({'run': 'none', 'push': [fx, fy], **walk(a.synergy, a.seconds, push, **comp)})
+        emit({'run': 'replanner', 'push': [fx, fy],
+              **walk(a.synergy, a.seconds, push, rep, **comp)})
         if a.oracle:
             for q in lib.points:
                 if not q.available:
@@ -97,7 +106,7 @@ def main(argv=None) -> int:
                 gc = {'t': a.at + 0.05, 'S': q.S, 'T': q.T}
                 emit({'run': 'oracle', 'push': [fx, fy], 'to': [q.S, q.T],
                       **walk(a.synergy, a.seconds, push, gait_change=gc,
-                             library=[str(q.path)])})
+                             library=[str(q.path)], **comp)})
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(''.join(json.dumps(r) + '\n' for r in rows))
     return 0
