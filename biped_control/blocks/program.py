@@ -252,8 +252,14 @@ class LoadFeedforward:
         """
         F, dF = self.loads(t)
         F, dF = scale * F, scale * dF
-        return np.array([float(equivalent_input(F[j], dF[j], 0.0, dphi_ref[j], params[j])[0])
-                         for j in range(_N8)])
+        key = tuple(id(p) for p in params)
+        if getattr(self, '_servo_key', None) != key:    # the drives' constants, stacked once
+            self._servo_key = key
+            self._servo = tuple(np.array([getattr(p, k) for p in params], float)
+                                for k in ('tau_a', 'kd', 'kp'))
+        tau_a, kd, kp = self._servo
+        # equivalent_input's arithmetic, elementwise over the drives (the same values)
+        return (F + tau_a * dF + kd * np.asarray(dphi_ref, float) - 0.0) / kp
 
 
 class KnotProgram:
