@@ -105,9 +105,9 @@ def section_mass(syn, seconds=60.0):
     return out
 
 
-def survives(syn, mode, t_push, force, after=3.0):
+def survives(syn, mode, t_push, force, after=3.0, comp_params=None):
     """Return whether the biped is upright ``after`` seconds after the push."""
-    res = cl.run(syn, t_push + after, compensation=mode,
+    res = cl.run(syn, t_push + after, compensation=mode, comp_params=comp_params,
                  push=cl.Push(t_push, 'trunk', tuple(force), 0.1))
     return not res['fallen']
 
@@ -159,11 +159,8 @@ def _weights(gain, f_hz, zeta):
 def _sweep(syn, mode, cp, t_push, direction):
     """Return the largest magnitude of the sweep below which every step survived 3 s."""
     f = SWEEP_STEP
-    while f <= SWEEP_MAX:
-        res = cl.run(syn, t_push + 3.0, compensation=mode, comp_params=cp,
-                     push=cl.Push(t_push, 'trunk', tuple(f * d for d in direction), 0.1))
-        if res['fallen']:
-            break
+    while f <= SWEEP_MAX and survives(syn, mode, t_push, [f * d for d in direction],
+                                      comp_params=cp):
         f += SWEEP_STEP
     return f - SWEEP_STEP
 

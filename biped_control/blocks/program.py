@@ -253,13 +253,9 @@ class LoadFeedforward:
         F, dF = self.loads(t)
         F, dF = scale * F, scale * dF
         key = tuple(id(p) for p in params)
-        if getattr(self, '_servo_key', None) != key:    # the drives' constants, stacked once
-            self._servo_key = key
-            self._servo = tuple(np.array([getattr(p, k) for p in params], float)
-                                for k in ('tau_a', 'kd', 'kp'))
-        tau_a, kd, kp = self._servo
-        # equivalent_input's arithmetic, elementwise over the drives (the same values)
-        return (F + tau_a * dF + kd * np.asarray(dphi_ref, float) - 0.0) / kp
+        if getattr(self, '_bank_key', None) != key:     # the drives' constants, stacked once
+            self._bank_key, self._bank = key, stack_servo_params(params)
+        return equivalent_input(F, dF, 0.0, dphi_ref, self._bank)[0]
 
 
 class KnotProgram:
