@@ -219,6 +219,41 @@ def test_sensor_delay_feeds_older_readings(bm, syn):
     assert np.array_equal(b['torques'], cl.run(syn, 0.05, bm=bm, sensor_delay=0.004)['torques'])
 
 
+def test_a_stiffer_stance_ankle_holds_its_program_closer(syn):
+    """stance_gain 3: the stance ankle's error in measured single support shrinks.
+
+    With the drive's kp the stance ankle sits about 0.3-0.45 deg off its program through
+    single support (docs/bench/stance_gain.md); at three times the gain on a loaded foot the
+    mean error is under half of it, and stance_gain 1 is the default run bit for bit.
+    """
+    def stance_error(res):
+        single = cl.measured_support(res['forces'])['single'] & (res['t'] > 1.0)
+        j = 3 * res['anchor'][single]                    # the anchor's ankle (COORDS)
+        return np.mean(np.abs(res['q_ref'][single, j] - res['q'][single, j]))
+
+    soft = cl.run(syn, 3.0, compensation='transducer')
+    stiff = cl.run(syn, 3.0, compensation='transducer', stance_gain=3.0)
+    assert not soft['fallen'] and not stiff['fallen']
+    assert stance_error(stiff) < 0.5 * stance_error(soft)
+    assert np.array_equal(soft['torques'],
+                          cl.run(syn, 3.0, compensation='transducer', stance_gain=1.0)['torques'])
+    with pytest.raises(ValueError, match='stance_gain'):
+        cl.run(syn, 0.01, stance_gain=0.0)
+
+
+def test_the_error_against_the_program_at_the_readings_time(syn):
+    """program_at_reading: with 5 ms of delay the tracking error (against the program at the
+    tick, as the summary takes it) is smaller than with the program of the tick; without a
+    delay the option changes nothing."""
+    late = cl.summarize(cl.run(syn, 3.0, sensor_delay=0.005), settle=1.0)
+    at_reading = cl.summarize(cl.run(syn, 3.0, sensor_delay=0.005, program_at_reading=True),
+                              settle=1.0)
+    assert not late['fallen'] and not at_reading['fallen']
+    assert at_reading['rms_all_deg'] < 0.75 * late['rms_all_deg'], (late, at_reading)
+    a = cl.run(syn, 0.2)
+    assert np.array_equal(a['torques'], cl.run(syn, 0.2, program_at_reading=True)['torques'])
+
+
 def test_the_level_gait_walks_a_minute_with_the_whole_fig18(syn):
     """Lock-step, feedforward, the transducer path, 5 ms of sensor delay: 60 s upright.
 

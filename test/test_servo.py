@@ -19,7 +19,8 @@ import math
 import numpy as np
 import pytest
 
-from biped_control.blocks.servo import equivalent_input, PneumaticServo, ServoParams
+from biped_control.blocks.servo import (equivalent_input, load_shares, PneumaticServo,
+                                        ServoParams, stance_command, valve_demand)
 
 J_LEG = 2.5        # kg m^2, a swinging leg about the hip
 MGL = 45.0         # N m, its gravity moment (13 kg at 0.35 m)
@@ -175,3 +176,20 @@ def test_the_position_channel_and_the_drive_make_the_whole_law():
     assert valve_demand(100.0, -1.0, 0.0, 0.0, 50.0) == -50.0
     np.testing.assert_array_equal(valve_demand(np.array([100.0, 1.0]), np.array([1.0, 1.0]),
                                                np.zeros(2), 0.0, 50.0), [50.0, 1.0])
+
+
+def test_the_stance_command_raises_the_feedback_gain_by_the_load_share():
+    """kp (u + stance_command - phi) = kp K + kp (1 + (g - 1) w) (phi_j - phi), by hand."""
+    kp, K, phi_j, phi = 1049.0, 0.01, 0.2, 0.195
+    for g, w in ((1.0, 1.0), (3.0, 0.0), (3.0, 1.0), (2.0, 0.25)):
+        u = phi_j + K + float(stance_command(g, phi_j - phi, w))
+        want = kp * K + kp * (1.0 + (g - 1.0) * w) * (phi_j - phi)
+        assert valve_demand(kp, u, phi) == pytest.approx(want, rel=1e-12)
+    assert np.allclose(stance_command(2.0, [0.01, -0.02], [1.0, 0.5]), [0.01, -0.01])
+
+
+def test_load_shares():
+    """Each foot's share of the six pads' total; none without ground force."""
+    assert np.allclose(load_shares([100.0, 50.0, 50.0, 0.0, 0.0, 0.0]), [1.0, 0.0])
+    assert np.allclose(load_shares([100.0, 0.0, 0.0, 100.0, 100.0, 100.0]), [0.25, 0.75])
+    assert np.array_equal(load_shares(np.zeros(6)), [0.0, 0.0])

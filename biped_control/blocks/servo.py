@@ -223,6 +223,40 @@ def valve_demand(kp, u, phi, dM=0.0, limit=math.inf):
     return np.clip(np.asarray(kp, float) * (np.asarray(u, float) - phi) + dM, -lim, lim)
 
 
+def stance_command(gain: float, error, load_share) -> np.ndarray:
+    """Return the command offset [rad] that raises a drive's feedback gain in stance.
+
+    Added to ``u = phi_j + K_j``, ``(gain - 1) w (phi_j - phi)`` makes the position channel
+    ``kp (phi_j - phi) (1 + (gain - 1) w) + kp K_j``: the feedback gain raised to ``gain kp``
+    in proportion to ``w``, the share of the ground force the drive's foot carries (0 in
+    swing, 1 in single support), the feedforward ``kp K_j`` unchanged.  Why: a stance ankle of
+    gain ``kp`` holds the body, an inverted pendulum of gravity stiffness ``m g l`` about it,
+    with the net stiffness ``kp - m g l`` only; with the defaults (``kp`` = 1049 N m/rad,
+    ``m g l`` about 690 N m/rad) a disturbance moment ``D`` leaves the ankle
+    ``D / (kp - m g l)`` off its program and its torque ``kp / (kp - m g l)``, about 2.9, times
+    ``D`` off the planned one, i.e. the centre of pressure that far from the law
+    (docs/benchmarks.md, "The stance ankle's net stiffness"; the CoP's lag turned out to be
+    the body's motion, not this).  An option of the reference loop (``stance_gain``), measured
+    there and not a default: it lands the heel on time and carries larger pushes, but falls
+    at 100 Hz control, and with 5 ms of sensor delay unless the servo takes its error at the
+    reading's time (``program_at_reading``).
+    ``error`` (``phi_j - phi``) and ``load_share`` are floats or arrays broadcast together.
+    """
+    return (float(gain) - 1.0) * np.asarray(load_share, float) * np.asarray(error, float)
+
+
+def load_shares(forces: ArrayLike) -> np.ndarray:
+    """Return each foot's share of the measured vertical ground force (2,): (left, right).
+
+    ``forces`` (6,) are the pads A, B, C of the left then the right foot [N]; both shares are
+    0 without ground force.
+    """
+    f = np.asarray(forces, float)
+    fl, fr = float(np.sum(f[:3])), float(np.sum(f[3:6]))
+    tot = fl + fr
+    return np.array([fl / tot, fr / tot]) if tot > 0.0 else np.zeros(2)
+
+
 def equivalent_input(F_L: ArrayLike, dF_L: ArrayLike, phi: ArrayLike, dphi: ArrayLike,
                      params: ServoParams | None = None, dM: ArrayLike = 0.0
                      ) -> tuple[np.ndarray, np.ndarray]:

@@ -63,7 +63,8 @@ from ..blocks.compensation import CompensationParams, GyroCompensation, Transduc
 from ..blocks.load_estimate import LoadEstimator
 from ..blocks.program import (FunctionGenerators, KnotProgram, LoadFeedforward,
                               make_servo_params, stack_servo_params)
-from ..blocks.servo import PneumaticServo, ServoParams, valve_demand
+from ..blocks.servo import (load_shares, PneumaticServo, ServoParams, stance_command,
+                            valve_demand)
 from ..blocks.transducer import all_loaded, LOAD_THRESHOLD, measured_support
 from ..plant.model import BipedModel, COORDS, SIDES
 from ..params import load_limits
@@ -76,6 +77,7 @@ COMPENSATION_MODES = ('none', 'gyro', 'transducer', 'auto')
 #: Codes of the compensation path that acted at a tick (``run(...)['path']``).
 PATHS = ('none', 'gyro', 'transducer')
 _N8 = len(COORDS)
+_ANKLES = [COORDS.index('l_ankle_pitch'), COORDS.index('r_ankle_pitch')]   # stance_gain's drives
 
 
 def _read_sensors(plant: Plant) -> tuple:
@@ -129,7 +131,8 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         torque0: str = 'loads', sensor_delay: float = 0.0,
         plant_mass_scale: float = 1.0, load_estimate: float = 0.0,
         program_knots: float = 0.0, engage_margin: float | None = None,
-        rate_loop: str = 'drive') -> dict:
+        rate_loop: str = 'drive', stance_gain: float = 1.0,
+        program_at_reading: bool = False) -> dict:
     """Run the loop of Fig. 18 for ``duration`` seconds of simulated time; return the record.
 
     ``feedforward`` switches the signal generator (``K_j = 0`` when off, at the same gains).
@@ -167,7 +170,14 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     (:func:`biped_control.blocks.servo.valve_demand`); ``'servo'`` the whole PD law on the
     delayed reading, as the package had it before (it has no delay margin:
     docs/bench/delay_modes.md).  Without delay the two differ only by the rate being
-    sampled at every physics step instead of every tick.
+    sampled at every physics step instead of every tick.  ``stance_gain`` (1: off) raises the
+    ankles' feedback gain to this multiple of kp in proportion to the share of the measured
+    ground force on their foot (:func:`biped_control.blocks.servo.stance_command`; measured in
+    docs/benchmarks.md, "The stance ankle's net stiffness", not a default).  With
+    ``program_at_reading`` the servos take their position error against the program at the
+    time of the reading they act on, ``phi_j(t - sensor_delay) - phi``, instead of at the
+    tick (the feedforward K_j stays the tick's): a delayed reading then no longer counts the
+    program's own motion over the delay as an error (measured in the same section).
 
     Returns a dict of arrays over the ticks: ``t`` (N,), ``q``, ``dq``, ``q_ref``, ``torques``,
     ``dM`` (N, 8), ``zmp`` (measured CoP, N x 3, NaN without support), ``zmp_ref`` (the law
@@ -180,6 +190,8 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
                          f'{compensation!r}')
     if not sensor_delay >= 0:
         raise ValueError(f'sensor_delay must be >= 0 s, got {sensor_delay}')
+    if not stance_gain > 0.0:
+        raise ValueError(f'stance_gain must be > 0, got {stance_gain}')
     if rate_loop not in ('drive', 'servo'):
         raise ValueError(f"rate_loop must be 'drive' or 'servo', got {rate_loop!r}")
     if torque0 not in ('loads', 'zero'):
@@ -286,6 +298,14 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         else:
             K = ff.equivalent_input(t, dref, sp, scale) if feedforward else np.zeros(_N8)
             u = ref + K
+        ref_fb = ref
+        if program_at_reading and sensor_delay > 0.0:   # the error at the reading's time
+            ref_fb = fg(t - sensor_delay)
+            u = u - ref + ref_fb
+        if stance_gain != 1.0:      # the ankles stiffer on a loaded foot (feedback part only)
+            w = load_shares(forces)
+            u = u.copy()
+            u[_ANKLES] += stance_command(stance_gain, ref_fb[_ANKLES] - q[_ANKLES], w)
         if at_drive:                # the position channel; the drives close the rate loop
             tq = np.array([valve_demand(kp[j], float(u[j]), float(q[j]), float(dM[j]), limit)
                            for j in range(_N8)])
