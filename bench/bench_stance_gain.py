@@ -91,8 +91,11 @@ def gravity_stiffness(syn: Synergy, bm: BipedModel, phase: float = 0.25) -> dict
 
 
 def stance_ankle_profile(syn: Synergy, res: dict, bins=np.arange(0.2, 0.9, 0.1)) -> list:
-    """Return per phase bin of the half step (measured single support, after 2 s) the stance
-    ankle's error [deg], torque and planned load [N m], and the CoP's error along x [cm]."""
+    """Return the stance ankle and the CoP per tenth of the half step.
+
+    Rows (phase, the stance ankle's error phi_j - phi [deg], its torque and planned load
+    [N m], the CoP minus the law along x [cm]) over measured single support after 2 s.
+    """
     ff = LoadFeedforward(syn, 0.0)
     t, ka = res['t'], res['anchor']
     half = 0.5 * syn.period
@@ -115,11 +118,13 @@ def stance_ankle_profile(syn: Synergy, res: dict, bins=np.arange(0.2, 0.9, 0.1))
 
 def com_profile(synergy: str, gain: float, seconds: float = 8.0,
                 bins=np.arange(0.0, 1.0, 0.1)) -> list:
-    """Return per tenth of the half step (3 s to the end, lock-step, transducer path) the
-    plant's centre of mass against the program's, along the anchor foot (x in its frame):
-    (phase, position error mm, velocity error mm/s).  Plant.step is wrapped to read the
-    plant's CoM (mj_subtreeVel) before each tick's step; the program's is the synergy placed
-    by ZmpDynamics.place on its anchor, as the synthesis placed it."""
+    """Return the plant's centre of mass against the program's per tenth of the half step.
+
+    Rows (phase, position error mm, velocity error mm/s) along the anchor foot (x in its
+    frame), from 3 s to the end of a lock-step walk with the transducer path.  Plant.step is
+    wrapped to read the plant's CoM (mj_subtreeVel) before each tick's step; the program's
+    is the synergy placed by ZmpDynamics.place on its anchor, as the synthesis placed it.
+    """
     syn = Synergy.load(synergy)
     bm = BipedModel()
     seen = []

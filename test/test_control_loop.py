@@ -242,9 +242,12 @@ def test_a_stiffer_stance_ankle_holds_its_program_closer(syn):
 
 
 def test_the_error_against_the_program_at_the_readings_time(syn):
-    """program_at_reading: with 5 ms of delay the tracking error (against the program at the
-    tick, as the summary takes it) is smaller than with the program of the tick; without a
-    delay the option changes nothing."""
+    """With program_at_reading and 5 ms of delay the servos track closer; without, no change.
+
+    The tracking error is the summary's (against the program at the tick); taking the
+    servos' error against the program at the reading's time cuts it by more than a quarter over 3 s
+    (0.51 against 0.22 deg RMS over 60 s: docs/bench/stance_gain.md).
+    """
     late = cl.summarize(cl.run(syn, 3.0, sensor_delay=0.005), settle=1.0)
     at_reading = cl.summarize(cl.run(syn, 3.0, sensor_delay=0.005, program_at_reading=True),
                               settle=1.0)

@@ -179,7 +179,7 @@ def test_the_position_channel_and_the_drive_make_the_whole_law():
 
 
 def test_the_stance_command_raises_the_feedback_gain_by_the_load_share():
-    """kp (u + stance_command - phi) = kp K + kp (1 + (g - 1) w) (phi_j - phi), by hand."""
+    """The demand on u + stance_command is kp K + kp (1 + (g - 1) w) (phi_j - phi), by hand."""
     kp, K, phi_j, phi = 1049.0, 0.01, 0.2, 0.195
     for g, w in ((1.0, 1.0), (3.0, 0.0), (3.0, 1.0), (2.0, 0.25)):
         u = phi_j + K + float(stance_command(g, phi_j - phi, w))
