@@ -232,8 +232,8 @@ def stance_command(gain: float, error, load_share) -> np.ndarray:
     swing, 1 in single support), the feedforward ``kp K_j`` unchanged.  Why: a stance ankle of
     gain ``kp`` holds the body, an inverted pendulum of gravity stiffness ``m g l`` about it,
     with the net stiffness ``kp - m g l`` only; with the defaults (``kp`` = 1049 N m/rad,
-    ``m g l`` about 690 N m/rad) a disturbance moment ``D`` leaves the ankle
-    ``D / (kp - m g l)`` off its program and its torque ``kp / (kp - m g l)``, about 2.9, times
+    ``m g l`` about 630 N m/rad on the level gait) a disturbance moment ``D`` leaves the ankle
+    ``D / (kp - m g l)`` off its program and its torque ``kp / (kp - m g l)``, about 2.5, times
     ``D`` off the planned one, i.e. the centre of pressure that far from the law
     (docs/benchmarks.md, "The stance ankle's net stiffness"; the CoP's lag turned out to be
     the body's motion, not this).  An option of the reference loop (``stance_gain``), measured
