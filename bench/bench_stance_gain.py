@@ -46,7 +46,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_closed_loop import landing_figures  # noqa: E402
-from biped_control.blocks.program import LoadFeedforward, make_servo_params  # noqa: E402
+from biped_control.blocks.program import (FunctionGenerators, LoadFeedforward,  # noqa: E402
+                                          make_servo_params)
 from biped_control.blocks.transducer import measured_support  # noqa: E402
 from biped_control.plant.model import BipedModel, COORDS  # noqa: E402
 from biped_control.plant.simulation import Plant  # noqa: E402
@@ -76,7 +77,7 @@ def gravity_stiffness(syn: Synergy, bm: BipedModel, phase: float = 0.25) -> dict
     plant.reset_from_synergy(syn, t)
     m, d = plant.model, plant.data
     mujoco.mj_forward(m, d)
-    side = 'lr'[int(syn.anchor[int(np.searchsorted(syn.t, t))])]
+    side = FunctionGenerators(syn).anchor(t)
     jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f'{side}_ankle_pitch')
     ankle = d.xanchor[jid]
     foot = m.jnt_bodyid[jid]
@@ -142,13 +143,14 @@ def com_profile(synergy: str, gain: float, seconds: float = 8.0,
     finally:
         Plant.step = step
     zd = ZmpDynamics(bm)
+    fg = FunctionGenerators(syn)
     half = 0.5 * syn.period
     rows = []
     for k, t in enumerate(res['t']):
         if t < 3.0:
             continue
-        i = max(int(np.searchsorted(syn.t, t % syn.period, side='right')) - 1, 0)
-        side = 'lr'[int(syn.anchor[i])]
+        i = fg.sample(t)
+        side = fg.anchor(t)
         phi, dphi, ddphi = (np.asarray(syn.evaluate(float(t), nu=nu)) for nu in (0, 1, 2))
         zd.place(phi, dphi, ddphi, side, syn.anchor_pos[i],
                  CONTACT_NAMES.get(int(syn.contact[i, 0]), 'flat'))

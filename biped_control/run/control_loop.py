@@ -304,7 +304,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
             u = u - ref + ref_fb
         if stance_gain != 1.0:      # the ankles stiffer on a loaded foot (feedback part only)
             w = load_shares(forces)
-            u = u.copy()
+            u = np.array(u, dtype=float)     # a fresh array (program_knots gives a list)
             u[_ANKLES] += stance_command(stance_gain, ref_fb[_ANKLES] - q[_ANKLES], w)
         if at_drive:                # the position channel; the drives close the rate loop
             tq = np.array([valve_demand(kp[j], float(u[j]), float(q[j]), float(dM[j]), limit)
