@@ -24,6 +24,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <!-- the message classes' field types (nodes/recorder.py: the CDR length) -->
+  <exec_depend>rosidl_parser</exec_depend>
   <!-- launch/graph.launch.py only; launch_graph itself needs neither -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

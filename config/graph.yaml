@@ -2,6 +2,9 @@
 graph:
   synergy_file: out/synergy/level/synergy.npz   # written by `bash .ci/main` (synthesize_gait)
   mode: composed            # composed: all nodes in one process; processes: one per node
+  intra_process: true       # composed: the per-tick topics between the nodes of the process
+                            # skip DDS (as rclcpp's intra-process comms; outside subscribers
+                            # still get them over DDS): biped_control/nodes/intra_process.py
   timing: lockstep          # lockstep: the plant steps when all 8 servo commands arrived; realtime
   control_period: 0.002     # s, one control tick (an integer number of physics steps)
   servo_bank: true          # true: one joint_servo node positions the 8 drives (one message in

@@ -77,12 +77,20 @@ def default_run(level_file, tmp_path_factory):
 
 
 def test_two_runs_give_identical_trajectories(level_file, default_run, tmp_path):
-    """Lock-step makes the graph deterministic: two 1 s runs record the same joint states."""
-    _, a = default_run
-    _, b = _run(_cfg(level_file, tmp_path, duration=1.0), tmp_path / 'b')
+    """Lock-step makes the graph deterministic: two 1 s runs record the same ticks.
+
+    The first run passes the per-tick topics in the process (the default, nodes.intra_process),
+    the second over DDS (``intra_process: false``): the same joint states, torques and pad
+    forces, bit for bit.
+    """
+    res, a = default_run
+    assert res['intra_process_deliveries'] > 6 * 500       # six per tick and more
+    res_b, b = _run(_cfg(level_file, tmp_path, duration=1.0, intra_process=False),
+                    tmp_path / 'b')
+    assert res_b['intra_process_deliveries'] is None
     assert len(a["t"]) == len(b["t"]) == 501       # ticks 0..500
-    np.testing.assert_array_equal(a['q'], b['q'])
-    np.testing.assert_array_equal(a['tau'], b['tau'])
+    for key in ('q', 'tau', 'forces'):
+        np.testing.assert_array_equal(a[key], b[key])
 
 
 def test_the_servo_bank_walks_the_per_drive_run(level_file, default_run, tmp_path):

@@ -35,6 +35,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
+from . import intra_process
 from ..plant.model import COORDS
 from ..plant.simulation import TRANSDUCER_ORDER
 from ..stamps import split_ns, stamp_ns, stamp_seconds, valid_stamp_ns  # noqa: F401
@@ -279,7 +280,10 @@ class BipedNode(Node):
 
     def __init__(self, name: str, specs: Sequence[ParameterSpec], **kwargs):
         """Declare every parameter of ``specs``; raise ValueError naming a bad one."""
+        self._intra, self._intra_subs = None, []
         super().__init__(name, **kwargs)
+        # composed: the per-tick topics go through the process's FIFO (nodes.intra_process)
+        self._intra = intra_process.hub_for(self.context)
         self._specs = {s.name: s for s in specs}
         self.p = {}
         for s in specs:
@@ -302,13 +306,22 @@ class BipedNode(Node):
         self.last_rejection = ''
         self._diag = self.create_publisher(DiagnosticArray, '/diagnostics', QOS_CONTROL)
 
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        """Create a publisher; on a topic served in the process, one that feeds its FIFO."""
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        if self._intra is not None and self._intra.serves(pub.topic_name):
+            return self._intra.publisher(pub, msg_type)
+        return pub
+
     def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
         """Subscribe with ``callback`` guarded: an exception never ends the node.
 
         During a shutdown (SIGINT, SIGTERM) a callback that publishes may meet an invalid
         context: that is ignored.  Any other exception (a message the checks let through)
         is counted in ``callback_errors`` and logged in one line; the node goes on with its
-        last good data.  ``raw=True`` subscriptions are not wrapped (the recorder's).
+        last good data.  ``raw=True`` subscriptions are not wrapped (the recorder's).  On a
+        topic served in the process (composed mode, :mod:`.intra_process`) the subscription
+        is to the process's FIFO, not to DDS (an :class:`.intra_process.IntraSubscription`).
         """
         if kwargs.get('raw'):
             return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
@@ -318,7 +331,20 @@ class BipedNode(Node):
                 callback(msg)
             except Exception as exc:   # noqa: B902 - the node must outlive any message
                 self._callback_failed(topic, exc)
+        if self._intra is not None:
+            name = self.resolve_topic_name(topic)
+            if self._intra.serves(name):
+                sub = self._intra.subscribe(name, msg_type, guarded)
+                self._intra_subs.append(sub)
+                return sub
         return super().create_subscription(msg_type, topic, guarded, qos_profile, **kwargs)
+
+    def destroy_node(self) -> None:
+        """Destroy the node and its subscriptions to the process's FIFO."""
+        for sub in self._intra_subs:
+            sub.destroy()
+        self._intra_subs.clear()
+        super().destroy_node()
 
     def create_timer(self, timer_period_sec, callback, *args, **kwargs):
         """Create a timer whose callback is guarded as a subscription's is."""

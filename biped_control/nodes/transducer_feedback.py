@@ -46,7 +46,7 @@ from ..blocks.transducer import LOAD_THRESHOLD, TransducerBlock
 from ..plant.model import BipedModel
 from .common import (BipedNode, check_foot_forces, check_joint_states, count_sequence,
                      load_synergy, ParameterSpec, QOS_CONTROL, run_node, stamp_ns,
-                     stamp_seconds, TickJoin, TickSequence)
+                     stamp_msg, stamp_seconds, TickJoin, TickSequence)
 from .programs import dominant, FEEDBACK_FIELDS, feedback_message, make_schedule, switch_to
 
 PARAMS = (
@@ -128,7 +128,7 @@ class TransducerFeedback(BipedNode):
         self.forces = f
         waiting = self.join.waiting_for(ns)
         if waiting is not None:
-            self.on_state(waiting)
+            self._answer(*waiting)
 
     def compute(self, t: float, forces: np.ndarray) -> tuple[str, list]:
         """Return (anchor, the seven FEEDBACK_FIELDS values) at clock time ``t``."""
@@ -146,17 +146,21 @@ class TransducerFeedback(BipedNode):
         ns = stamp_ns(msg.header.stamp)
         if count_sequence(self, self.sequence, ns) in ('late', 'early'):
             return
+        self._answer(ns, stamp_seconds(msg.header.stamp))
+
+    def _answer(self, ns: int, t: float) -> None:
+        """Compute and publish tick ``ns`` (clock time ``t``), or park it for its forces."""
         forces = self.forces
         if self.p['sync']:
             if not self.join.has(ns, ('forces',)):
-                self.join.wait(ns, msg)           # computed when its forces arrive
+                self.join.wait(ns, (ns, t))       # computed when its forces arrive
                 return
             forces, = self.join.take(ns, ('forces',), keep=True)
         if forces is None:
             self.counters['forces_missing'] += 1
             return
         try:
-            self.anchor, values = self.compute(stamp_seconds(msg.header.stamp), forces)
+            self.anchor, values = self.compute(t, forces)
         except np.linalg.LinAlgError:
             self.counters['singular'] += 1
             return
@@ -165,7 +169,7 @@ class TransducerFeedback(BipedNode):
             values = [0.0] * len(FEEDBACK_FIELDS)
         self.ticks += 1
         self.last = values
-        self.pub.publish(feedback_message(values, msg.header.stamp))
+        self.pub.publish(feedback_message(values, stamp_msg(ns)))
 
     def _diagnostics(self) -> None:
         values = {'ticks': self.ticks, 'switch_time': self.switch_time}

@@ -273,10 +273,13 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
     from rclpy.parameter import Parameter
     from rclpy.task import Future
 
+    from ..nodes import intra_process
     from ..nodes.common import make_executor, spin_until
     from ..nodes.recorder import make_recorder
     from ..nodes.scenario import make_scenario
     rclpy.init()
+    context = rclpy.get_default_context()
+    hub = intra_process.enable(context) if cfg.get('intra_process', True) else None
     nodes = []
     try:
         plan = node_plan(cfg)
@@ -325,7 +328,8 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
                'timing': cfg['timing'],
                'switch_times': {n.get_name(): n.switch_time for n in nodes
                                 if getattr(n, 'switch_time', None) is not None},
-               'executor': type(ex).__name__}
+               'executor': type(ex).__name__,
+               'intra_process_deliveries': None if hub is None else hub.delivered}
         replanned = [n.record() for n in nodes if hasattr(n, 'record')]
         if replanned:                 # the synergy_replanner's decisions and commands
             res['replanner'] = replanned[0]
@@ -347,6 +351,7 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
                 n.bag.close()
         for n in nodes:
             n.destroy_node()
+        intra_process.disable(context)
         rclpy.try_shutdown()
 
 
