@@ -92,6 +92,7 @@ class Synergy:
             c[seg, 4] -= d
             c[seg, 5] += 0.5 * d
         self._hermite = c
+        self._by_power = np.ascontiguousarray(np.moveaxis(c, 1, 0))   # (6, n, 8)
         self._h = h
 
     @property
@@ -152,16 +153,17 @@ class Synergy:
         tt = np.asarray(t, dtype=float)
         x = np.mod(tt, self.period) / self._h
         i = np.minimum(np.floor(x).astype(int), len(self.t) - 1)
-        s = (x - i)[..., None]
-        c = self._hermite[i]                               # (..., 6, 8)
+        c = self._by_power[:, i][..., index]               # (6, ...) or (6, ..., k)
+        s = x - i
+        if c.ndim > s.ndim + 1:
+            s = s[..., None]
         if nu == 0:
-            out = c[..., 5, :]
+            out = c[5]
             for k in (4, 3, 2, 1, 0):
-                out = out * s + c[..., k, :]
+                out = out * s + c[k]
         elif nu == 1:
-            out = ((((5 * c[..., 5, :] * s + 4 * c[..., 4, :]) * s + 3 * c[..., 3, :]) * s
-                    + 2 * c[..., 2, :]) * s + c[..., 1, :]) / self._h
+            out = ((((5 * c[5] * s + 4 * c[4]) * s + 3 * c[3]) * s + 2 * c[2]) * s
+                   + c[1]) / self._h
         else:
-            out = (((20 * c[..., 5, :] * s + 12 * c[..., 4, :]) * s + 6 * c[..., 3, :]) * s
-                   + 2 * c[..., 2, :]) / self._h ** 2
-        return out[..., index]
+            out = (((20 * c[5] * s + 12 * c[4]) * s + 6 * c[3]) * s + 2 * c[2]) / self._h ** 2
+        return out

@@ -70,7 +70,7 @@ class GaitSchedule:
         ts, syn, off = seg
         tau = np.maximum(t - ts + off, 0.0)
         live = (t - ts + off >= 0).astype(float)
-        if np.ndim(syn.evaluate(0.0, 0, index)):
+        if not isinstance(index, (int, np.integer)):     # a column per coordinate
             live = live[..., None]
         return [syn.evaluate(tau, nu, index) * (live if nu else 1.0) for nu in range(3)]
 

@@ -319,19 +319,18 @@ class BipedNode(Node):
         During a shutdown (SIGINT, SIGTERM) a callback that publishes may meet an invalid
         context: that is ignored.  Any other exception (a message the checks let through)
         is counted in ``callback_errors`` and logged in one line; the node goes on with its
-        last good data.  ``raw=True`` subscriptions are not wrapped (the recorder's).  On a
-        topic served in the process (composed mode, :mod:`.intra_process`) the subscription
-        is to the process's FIFO, not to DDS (an :class:`.intra_process.IntraSubscription`).
+        last good data.  ``raw=True``: the callback gets the CDR bytes.  On a topic served in
+        the process (composed mode, :mod:`.intra_process`) the subscription is to the
+        process's FIFO, not to DDS (an :class:`.intra_process.IntraSubscription`).
         """
-        if kwargs.get('raw'):
-            return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+        raw = kwargs.get('raw', False)
 
         def guarded(msg):
             try:
                 callback(msg)
             except Exception as exc:   # noqa: B902 - the node must outlive any message
                 self._callback_failed(topic, exc)
-        if self._intra is not None:
+        if self._intra is not None and not raw:
             name = self.resolve_topic_name(topic)
             if self._intra.serves(name):
                 sub = self._intra.subscribe(name, msg_type, guarded)

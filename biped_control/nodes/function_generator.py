@@ -33,13 +33,14 @@ Run: ``ros2 run biped_control function_generator --ros-args -p joint:=l_knee
 from __future__ import annotations
 
 from geometry_msgs.msg import Vector3Stamped
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from rclpy.serialization import deserialize_message
+from trajectory_msgs.msg import JointTrajectory
 
 from ..plant.model import COORDS
-from .common import (BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, QOS_PROGRAM,
-                     run_node, stamp_msg)
-from .programs import (grid_start, knots_ns, make_schedule, ns_duration, PROGRAM_PARAMS,
-                       ProgramClock, switch_to, window_rule)
+from . import window_cdr
+from .common import BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
+from .programs import (grid_start, knots_ns, make_schedule, PROGRAM_PARAMS, ProgramClock,
+                       switch_to, window_rule)
 
 PARAMS = PROGRAM_PARAMS + (
     ParameterSpec('joint', '', 'the joint whose program this generator produces (required)',
@@ -74,23 +75,21 @@ class FunctionGenerator(BipedNode):
                                f"{self.synergy.meta['S']:g}, T = {self.synergy.period:g} s "
                                f'-> {self.pub.topic_name}')
 
-    def window_at(self, now: float) -> JointTrajectory:
-        """Return the program over [now, now + window] as a JointTrajectory."""
+    def window_bytes(self, now: float) -> bytes:
+        """Return the program over [now, now + window] as a JointTrajectory's CDR bytes.
+
+        Each knot holds the position, velocity and acceleration of the drive; built with
+        numpy (:mod:`.window_cdr`), not with rclpy's message classes.
+        """
         n = self.p['points']
         ns = knots_ns(now, self.p['window'], n)
         # the schedule holds the first pose before t0 and blends a new (S, T) in at a step
         q, dq, ddq = self.schedule.evaluate(ns / 1e9, self.index)
-        msg = JointTrajectory()
-        msg.header.stamp = stamp_msg(int(ns[0]))
-        msg.header.frame_id = ''
-        msg.joint_names = [self.p['joint']]
-        msg.points = points = []
-        for a, v, c, d in zip(q.tolist(), dq.tolist(), ddq.tolist(), (ns - ns[0]).tolist()):
-            pt = JointTrajectoryPoint()
-            pt.positions, pt.velocities, pt.accelerations = (a,), (v,), (c,)
-            pt.time_from_start = ns_duration(d)
-            points.append(pt)
-        return msg
+        return window_cdr.encode(int(ns[0]), [self.p['joint']], ns - ns[0], q, dq, ddq)
+
+    def window_at(self, now: float) -> JointTrajectory:
+        """Return the program over [now, now + window] as a JointTrajectory."""
+        return deserialize_message(self.window_bytes(now), JointTrajectory)
 
     def publish_window(self, now_ns: int | None = None) -> None:
         """Publish the window that starts on the publish grid at or before the clock time.
@@ -100,8 +99,7 @@ class FunctionGenerator(BipedNode):
         result does not depend on when a timer fires (lock-step runs repeat exactly).
         """
         now_ns = self.program_clock.due_ns if now_ns is None else now_ns
-        msg = self.window_at(grid_start(now_ns, self.p['publish_period']))
-        self.pub.publish(msg)
+        self.pub.publish(self.window_bytes(grid_start(now_ns, self.p['publish_period'])))
         self.published += 1
 
     def on_gait_command(self, msg: Vector3Stamped) -> None:

@@ -46,6 +46,7 @@ from __future__ import annotations
 from array import array
 import math
 
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -54,8 +55,9 @@ from ..blocks.program import ProgramWindow
 from ..blocks.servo import valve_demand
 from ..params import load_limits
 from .common import (BipedNode, bounded, load_synergy, ParameterSpec,
-                     POSITION_LIMIT, QOS_CONTROL, QOS_PROGRAM, RATE_LIMIT, run_node, stamp_ns,
+                     POSITION_LIMIT, QOS_CONTROL, QOS_PROGRAM, RATE_LIMIT, run_node,
                      STORE_HORIZON_NS, TickJoin, valid_stamp_ns, VALUE_LIMIT)
+from . import window_cdr
 from .programs import SERVO_PARAMS, servo_bank
 
 PARAMS = (
@@ -88,15 +90,32 @@ _COORD_LIST = list(COORDS)
 WINDOWS = 4
 
 
-def _window(msg: JointTrajectory, column: int) -> ProgramWindow:
+def _window(w: window_cdr.Window, column: int) -> ProgramWindow:
     # knot times in integer ns, then seconds: one knot is the same float in every window
-    t0 = stamp_ns(msg.header.stamp)
-    times = [(t0 + stamp_ns(p.time_from_start)) / 1e9 for p in msg.points]
-    q = [p.positions[column] for p in msg.points]
-    dq = [p.velocities[column] for p in msg.points]
-    if not (bounded(q, POSITION_LIMIT) and bounded(dq, RATE_LIMIT)):
-        raise ValueError('NaN, inf or implausible values (|q| > 100 rad or |dq| > 1e4 rad/s)')
-    return ProgramWindow(times, q, dq)
+    return ProgramWindow((w.stamp_ns + w.times_ns) / 1e9, w.positions[:, column],
+                         w.velocities[:, column])
+
+
+def read_window(data, n: int | None = None) -> window_cdr.Window | str:
+    """Return the checked window of ``n`` drives in ``data``, or why it is refused.
+
+    ``n``: the drives each point must hold (None: as many as the window names).
+    ``data``: the CDR bytes of a JointTrajectory (the servo's raw subscriptions; numpy reads
+    the windows the generators publish, rclpy anything else) or a JointTrajectory object.
+    """
+    if isinstance(data, bytes):
+        w = window_cdr.decode(data)
+        if w is None:
+            try:
+                data = deserialize_message(data, JointTrajectory)
+            except Exception as exc:        # noqa: B902 - any undecodable payload is refused
+                return f'not a JointTrajectory ({type(exc).__name__})'
+    if not isinstance(data, bytes):
+        w = window_cdr.from_message(data, len(data.joint_names) if n is None else n)
+        if isinstance(w, str):
+            return w
+    return window_cdr.check(w, len(w.names) if n is None else n, POSITION_LIMIT,
+                            RATE_LIMIT) or w
 
 
 class WindowStore:
@@ -189,9 +208,10 @@ class JointServo(BipedNode):
         self._out = JointState(name=list(self.joints))
         for j in self.joints:
             self.create_subscription(JointTrajectory, f'program/{j}',
-                                     lambda msg, j=j: self.on_program(msg, j), QOS_PROGRAM)
+                                     lambda msg, j=j: self.on_program(msg, j), QOS_PROGRAM,
+                                     raw=True)
         self.create_subscription(JointTrajectory, 'feedforward', self.on_feedforward,
-                                 QOS_PROGRAM)
+                                 QOS_PROGRAM, raw=True)
         self.create_subscription(JointState, 'compensation', self.on_compensation, QOS_CONTROL)
         self.create_subscription(JointState, 'joint_states', self.on_state, QOS_CONTROL)
         self.create_timer(1.0, lambda: self.publish_diagnostics(
@@ -209,57 +229,41 @@ class JointServo(BipedNode):
         """Return the (first) drive's newest accepted feedforward window (None before one)."""
         return self.feedforward_stores[self.joint].newest
 
-    def _check_points(self, msg: JointTrajectory, n: int) -> str | None:
-        if not 2 <= len(msg.points) <= 100_000:
-            return f'{len(msg.points)} points (2 to 100000 expected)'
-        if valid_stamp_ns(msg.header.stamp) is None:
-            return 'stamp before 0 or nanosec >= 1e9'
-        for p in msg.points:
-            if len(p.positions) != n or len(p.velocities) != n:
-                return f'a point has {len(p.positions)} positions / {len(p.velocities)} ' \
-                       f'velocities, expected {n}'
-            if p.time_from_start.sec < 0 or p.time_from_start.nanosec >= 1_000_000_000:
-                return 'a point has a negative time_from_start or nanosec >= 1e9'
-            if not (bounded(p.positions, POSITION_LIMIT) and bounded(p.velocities, RATE_LIMIT)):
-                return 'NaN, inf or implausible values (|q| > 100 rad or |dq| > 1e4 rad/s)'
-        return None
+    def on_program(self, data, joint: str | None = None) -> None:
+        """Keep the function generator's newest windows (of ``joint``: the first drive).
 
-    def _accept(self, what: str, store: WindowStore, msg: JointTrajectory, column: int,
-                n: int) -> None:
-        """File the window of ``column`` in ``store``, or reject and count the message."""
-        why = self._check_points(msg, n)
-        if why is None:
-            try:
-                why = store.add(stamp_ns(msg.header.stamp), _window(msg, column), self.ns_prev)
-            except ValueError as exc:
-                why = str(exc)
-        if why is not None:
-            self.reject(f'{what}: {why}')
-
-    def on_program(self, msg: JointTrajectory, joint: str | None = None) -> None:
-        """Keep the function generator's newest windows (of ``joint``: the first drive)."""
+        ``data``: the window's CDR bytes (the subscription is raw) or a JointTrajectory.
+        """
         joint = joint or self.joint
-        if list(msg.joint_names) != [joint]:
-            return self.reject(f'program: for {list(msg.joint_names)[:3]}, not [{joint}]')
-        self._accept('program', self.program_stores[joint], msg, 0, 1)
+        w = read_window(data, 1)
+        if isinstance(w, str):
+            return self.reject(f'program: {w}')
+        if w.names != [joint]:
+            return self.reject(f'program: for {w.names[:3]}, not [{joint}]')
+        try:
+            why = self.program_stores[joint].add(w.stamp_ns, _window(w, 0), self.ns_prev)
+        except ValueError as exc:
+            why = str(exc)
+        if why is not None:
+            self.reject(f'program: {why}')
 
-    def on_feedforward(self, msg: JointTrajectory) -> None:
+    def on_feedforward(self, data) -> None:
         """Keep the load feedforward's newest windows (each drive's column)."""
-        names = list(msg.joint_names)
+        w = read_window(data)
+        if isinstance(w, str):
+            return self.reject(f'feedforward: {w}')
+        names = w.names
         missing = [j for j in self.joints if j not in names]
         if missing or len(set(names)) != len(names):
             return self.reject(f'feedforward: without {missing[0] if missing else "?"}, or a '
                                'name twice')
-        why = self._check_points(msg, len(names))
-        if why is None:
-            start = stamp_ns(msg.header.stamp)
-            try:
-                wins = [_window(msg, names.index(j)) for j in self.joints]
-            except ValueError as exc:
-                return self.reject(f'feedforward: {exc}')
-            refused = [self.feedforward_stores[j].add(start, win, self.ns_prev)
-                       for j, win in zip(self.joints, wins)]
-            why = next((r for r in refused if r is not None), None)   # one window, one reason
+        try:
+            wins = [_window(w, names.index(j)) for j in self.joints]
+        except ValueError as exc:
+            return self.reject(f'feedforward: {exc}')
+        refused = [self.feedforward_stores[j].add(w.stamp_ns, win, self.ns_prev)
+                   for j, win in zip(self.joints, wins)]
+        why = next((r for r in refused if r is not None), None)   # one window, one reason
         if why is not None:
             self.reject(f'feedforward: {why}')
 

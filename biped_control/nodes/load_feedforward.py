@@ -40,16 +40,18 @@ from __future__ import annotations
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from rclpy.serialization import deserialize_message
+from trajectory_msgs.msg import JointTrajectory
 
 from ..blocks.load_estimate import LoadEstimator, planned_at, planned_vertical_force
 from ..blocks.program import LoadProgram
 from ..plant.model import BipedModel, COORDS
 from ..blocks.servo import equivalent_input
+from . import window_cdr
 from .common import (BipedNode, check_foot_forces, load_synergy, ParameterSpec, QOS_CONTROL,
-                     QOS_PROGRAM, run_node, stamp_msg, stamp_ns)
-from .programs import (grid_start, knots_ns, make_schedule, ns_duration, PROGRAM_PARAMS,
-                       ProgramClock, SERVO_PARAMS, servo_bank, switch_to, window_rule)
+                     QOS_PROGRAM, run_node, stamp_ns)
+from .programs import (grid_start, knots_ns, make_schedule, PROGRAM_PARAMS, ProgramClock,
+                       SERVO_PARAMS, servo_bank, switch_to, window_rule)
 
 
 PARAMS = PROGRAM_PARAMS + SERVO_PARAMS + (
@@ -152,8 +154,12 @@ class LoadFeedforward(BipedNode):
                 valid[i] &= v[0]
         return K, F, valid
 
-    def window_at(self, now: float) -> JointTrajectory:
-        """Return the window of equivalent inputs starting at clock time ``now``."""
+    def window_bytes(self, now: float) -> bytes:
+        """Return the window of equivalent inputs starting at clock time ``now`` (CDR bytes).
+
+        Each knot holds K_j (positions), its rate (velocities) and the nominal load F_L
+        (effort) of the eight drives; built with numpy (:mod:`.window_cdr`).
+        """
         n = self.p['points']
         ns = knots_ns(now, self.p['window'], n, extra=1)   # one extra point each side: central
         h = (ns[1] - ns[0]) / 1e9
@@ -162,21 +168,16 @@ class LoadFeedforward(BipedNode):
             self.saturated += 1
         dK = ((K[2:] - K[:-2]) / (2 * h))
         K, F, ns = K[1:-1], F[1:-1], ns[1:-1]
-        msg = JointTrajectory()
-        msg.header.stamp = stamp_msg(int(ns[0]))
-        msg.joint_names = list(COORDS)
-        msg.points = points = []
-        for k, v, f, d in zip(K.tolist(), dK.tolist(), F.tolist(), (ns - ns[0]).tolist()):
-            pt = JointTrajectoryPoint()
-            pt.positions, pt.velocities, pt.effort = k, v, f
-            pt.time_from_start = ns_duration(d)
-            points.append(pt)
-        return msg
+        return window_cdr.encode(int(ns[0]), COORDS, ns - ns[0], K, dK, effort=F)
+
+    def window_at(self, now: float) -> JointTrajectory:
+        """Return the window of equivalent inputs starting at clock time ``now``."""
+        return deserialize_message(self.window_bytes(now), JointTrajectory)
 
     def publish_window(self, now_ns: int | None = None) -> None:
         """Publish the window starting on the publish grid (programs.grid_start)."""
         now_ns = self.program_clock.due_ns if now_ns is None else now_ns
-        self.pub.publish(self.window_at(grid_start(now_ns, self.p['publish_period'])))
+        self.pub.publish(self.window_bytes(grid_start(now_ns, self.p['publish_period'])))
 
 
 def main(args=None) -> int:

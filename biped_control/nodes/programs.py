@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 
-from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Vector3Stamped
 import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -37,7 +36,7 @@ from sensor_msgs.msg import JointState
 from ..blocks.program import drive_servo_params
 from ..blocks.schedule import GaitSchedule
 from ..blocks.transducer import FEEDBACK_FIELDS
-from ..stamps import split_ns, valid_stamp_ns
+from ..stamps import valid_stamp_ns
 from .common import load_synergy, ParameterSpec, QOS_CONTROL
 
 #: The parameters of every node that publishes a program ahead of the clock.
@@ -217,12 +216,6 @@ def knots_ns(now: float, window: float, n: int, extra: int = 0) -> np.ndarray:
     start = int(round(now * 1e9))
     h = int(round(window * 1e9 / (n - 1)))
     return start + np.arange(-extra, n + extra, dtype=np.int64) * h
-
-
-def ns_duration(ns: int) -> Duration:
-    """Return a builtin_interfaces Duration of ``ns`` nanoseconds (ns >= 0)."""
-    sec, nanosec = split_ns(ns)
-    return Duration(sec=sec, nanosec=nanosec)
 
 
 SERVO_PARAMS = (
