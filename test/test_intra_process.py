@@ -157,6 +157,33 @@ def test_nodes_of_a_composed_process(rclpy_context) -> None:
     assert intra_process.hub_for(rclpy_context) is None
 
 
+@pytest.mark.ros
+def test_the_recorder_in_a_composed_process(rclpy_context, tmp_path) -> None:
+    """It writes served topics from the objects; one it cannot write is counted, not raised."""
+    from sensor_msgs.msg import JointState
+
+    from biped_control.nodes.recorder import make_recorder
+    from biped_control.run.recording import read_run
+    hub = intra_process.enable(rclpy_context)
+    try:
+        rec = make_recorder({'context': rclpy_context}, tmp_path / 'bag')
+        others = []
+        hub.subscribe('/joint_states', JointState, others.append)
+        pub = intra_process.IntraPublisher(hub, _Pub('/joint_states'))
+        for k in range(3):
+            msg = JointState(name=['l_knee'], position=[0.1 * k], velocity=[0.0], effort=[0.0])
+            msg.header.stamp.nanosec = 2_000_000 * k
+            pub.publish(msg)
+        pub.publish('not a message')
+        assert rec.write_errors == 1 and len(others) == 4     # the others still got it
+        rec.bag.close()
+        rec.destroy_node()
+    finally:
+        intra_process.disable(rclpy_context)
+    run = read_run(tmp_path / 'bag')
+    np.testing.assert_allclose(run['t'], [0.0, 0.002, 0.004])
+
+
 def _messages():
     from geometry_msgs.msg import PoseStamped, Vector3Stamped
     from sensor_msgs.msg import Imu, JointState

@@ -173,6 +173,7 @@ def make_recorder(context_kwargs: dict, bag_path: Path):
     node = Node('recorder', **context_kwargs)
     node.bag = BagWriter(bag_path)
     node.newest_ns = 0
+    node.write_errors = 0          # served topics: a message that could not be written
     hub = intra_process.hub_for(node.context)
     for topic, ty in RECORDED.items():
         def cb(data, topic=topic, stamped=ty in STAMPED):
@@ -185,7 +186,12 @@ def make_recorder(context_kwargs: dict, bag_path: Path):
         msg_type = getattr(importlib.import_module(f'{pkg}.msg'), name)
         name = node.resolve_topic_name(topic)
         if hub is not None and hub.serves(name):
-            hub.subscribe(name, msg_type, lambda msg, cb=cb: cb(cdr_bytes(msg)))
+            def from_object(msg, cb=cb):
+                try:
+                    cb(cdr_bytes(msg))
+                except Exception:        # noqa: B902 - never into the publisher's callback
+                    node.write_errors += 1
+            hub.subscribe(name, msg_type, from_object)
         else:
             node.create_subscription(msg_type, topic, cb, QOS_RECORD, raw=True)
     return node

@@ -329,7 +329,9 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
                'switch_times': {n.get_name(): n.switch_time for n in nodes
                                 if getattr(n, 'switch_time', None) is not None},
                'executor': type(ex).__name__,
-               'intra_process_deliveries': None if hub is None else hub.delivered}
+               'intra_process_deliveries': None if hub is None else hub.delivered,
+               'recorder_write_errors': next((n.write_errors for n in nodes
+                                              if hasattr(n, 'bag')), None)}
         replanned = [n.record() for n in nodes if hasattr(n, 'record')]
         if replanned:                 # the synergy_replanner's decisions and commands
             res['replanner'] = replanned[0]
