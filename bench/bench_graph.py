@@ -19,7 +19,9 @@ Fig. 18 -- function generators, load feedforward, servos, plant, the transducer 
 compensator, and the recorder writing the bag; `--seconds` of sim time) runs, all in one run
 of this script,
 
-* composed: every node in this process under one EventsExecutor (launch_graph.run_composed);
+* composed: every node in this process under one EventsExecutor (launch_graph.run_composed),
+  the per-tick topics passed within the process (graph key ``intra_process``, the default);
+* composed over DDS: the same with ``intra_process: false`` (every message through DDS);
 * processes: one process per node, the launcher's own process holding only the scenario node
   (launch_graph.run_processes; the plant reports its stepping wall time in a result file);
 * floor: the same loop in one Python process without ROS (biped_control.run.control_loop.run,
@@ -52,6 +54,9 @@ from biped_control.run.graph_config import load_graph_config  # noqa: E402
 from biped_control.run.launch_graph import run_composed, run_processes  # noqa: E402
 from biped_control.synthesis.synergy import Synergy  # noqa: E402
 
+
+#: The table's columns (each a list of runs per rate).
+COLUMNS = ('composed', 'composed_dds', 'processes', 'floor')
 
 #: What every run of the graph sets beyond the default graph file (main's options).
 GRAPH = {'compensation': load_graph_config(None)['compensation'], 'bag': True}
@@ -113,13 +118,14 @@ def main(argv=None):
     syn = Synergy.load(a.synergy)
     rows = []
     for hz in a.rates:
-        row = {'rate_hz': hz, 'composed': [], 'processes': [], 'floor': []}
+        row = {'rate_hz': hz, 'composed': [], 'composed_dds': [], 'processes': [], 'floor': []}
         for _ in range(a.repeat):
             row['composed'].append(composed(a.synergy, hz, a.seconds))
+            row['composed_dds'].append(composed(a.synergy, hz, a.seconds, intra_process=False))
             row['processes'].append(processes(a.synergy, hz, a.seconds))
             row['floor'].append(floor(syn, hz, a.seconds))
         rows.append(row)
-        print(hz, {k: _cell(row[k]) for k in ('composed', 'processes', 'floor')}, flush=True)
+        print(hz, {k: _cell(row[k]) for k in COLUMNS}, flush=True)
     lat = {}
     for hz in a.rates:
         res = composed(a.synergy, hz, a.seconds, timing='realtime')
@@ -134,13 +140,13 @@ def main(argv=None):
         'clock_period': load_graph_config(None)['clock_period'],
         'rows': [{'rate_hz': r['rate_hz'],
                   **{k: [{f: x.get(f) for f in keep} for x in r[k]]
-                     for k in ('composed', 'processes', 'floor')}} for r in rows],
+                     for k in COLUMNS}} for r in rows],
         'realtime_latency': {str(k): v for k, v in lat.items()}}, indent=2))
-    lines = ['| control rate | composed (one process, EventsExecutor) | one process per node '
-             '| one process, no ROS (floor) |', '|---|---|---|---|']
+    lines = ['| control rate | composed (one process, EventsExecutor) | composed over DDS '
+             '| one process per node | one process, no ROS (floor) |', '|---|---|---|---|---|']
     for r in rows:
-        lines.append(f"| {r['rate_hz']:.0f} Hz | {_cell(r['composed'])} | "
-                     f"{_cell(r['processes'])} | {_cell(r['floor'])} |")
+        lines.append(f"| {r['rate_hz']:.0f} Hz | "
+                     + ' | '.join(_cell(r[k]) for k in COLUMNS) + ' |')
     lines += ['', f'median [min-max] of {a.repeat} runs of {a.seconds:g} s each; compensation '
               f"{GRAPH['compensation']}, recorder {'on' if GRAPH['bag'] else 'off'}", '',
               '| real time at | tick latency p50 | p99 | ticks measured | fell |',
