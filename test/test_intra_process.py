@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The composed process's in-process path (nodes.intra_process) and the recorder's CDR bytes.
+"""The composed process's in-process path (nodes.intra_process).
 
 That the composed graph walks the same ticks with it as over DDS, bit for bit:
 test_graph.test_two_runs_give_identical_trajectories.
@@ -24,12 +24,9 @@ import time
 
 import numpy as np
 import pytest
-from rosbags.typesys import get_typestore, Stores
 
 from biped_control.nodes import intra_process
 from biped_control.nodes.intra_process import IntraProcess
-
-TYPES = get_typestore(Stores.ROS2_JAZZY)
 
 
 class _Pub:
@@ -182,51 +179,3 @@ def test_the_recorder_in_a_composed_process(rclpy_context, tmp_path) -> None:
         intra_process.disable(rclpy_context)
     run = read_run(tmp_path / 'bag')
     np.testing.assert_allclose(run['t'], [0.0, 0.002, 0.004])
-
-
-def _messages():
-    from geometry_msgs.msg import PoseStamped, Vector3Stamped
-    from sensor_msgs.msg import Imu, JointState
-    out = []
-    for n, (p, v, e) in enumerate(((0, 0, 6), (0, 0, 0), (6, 0, 6), (0, 6, 6), (8, 8, 8),
-                                   (1, 0, 0))):
-        m = JointState(name=[f'j{k}' for k in range(max(p, v, e, 1))], position=[0.5] * p,
-                       velocity=[-1.25] * v, effort=[3.0 + k for k in range(e)])
-        m.header.frame_id = 'xyz'[:n % 4]
-        m.header.stamp.sec, m.header.stamp.nanosec = n, 1000 * n
-        out.append((m, 'sensor_msgs/msg/JointState'))
-    imu = Imu()
-    imu.header.frame_id = 'imu'
-    imu.angular_velocity.y = 0.25
-    out.append((imu, 'sensor_msgs/msg/Imu'))
-    ps = PoseStamped()
-    ps.header.frame_id = 'world'
-    ps.pose.position.x = 1.5
-    out.append((ps, 'geometry_msgs/msg/PoseStamped'))
-    out.append((Vector3Stamped(), 'geometry_msgs/msg/Vector3Stamped'))
-    return out
-
-
-@pytest.mark.ros
-def test_cdr_bytes_are_the_wire_length_and_decode() -> None:
-    """The recorder's bytes of a message object have rosbags' exact CDR length and content.
-
-    rosbags' serializer is independent of rclpy's; rclpy's serialize_message is longer for
-    every JointState with an empty sequence here (its buffer's estimate).
-    """
-    from rclpy.serialization import serialize_message
-
-    from biped_control.nodes.recorder import cdr_bytes
-    longer = 0
-    for msg, ty in _messages():
-        data = cdr_bytes(msg)
-        back = TYPES.deserialize_cdr(data, ty)          # refuses trailing bytes
-        assert len(data) == len(TYPES.serialize_cdr(back, ty)), ty
-        longer += len(serialize_message(msg)) > len(data)
-        if ty.endswith('JointState'):
-            assert list(back.name) == list(msg.name)
-            for f in ('position', 'velocity', 'effort'):
-                np.testing.assert_array_equal(getattr(back, f), getattr(msg, f))
-            assert back.header.frame_id == msg.header.frame_id
-            assert back.header.stamp.nanosec == msg.header.stamp.nanosec
-    assert longer >= 4

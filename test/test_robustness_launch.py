@@ -28,7 +28,7 @@ import yaml
 from biped_control.run import launch_graph
 from biped_control.run.graph_config import load_graph_config
 from biped_control.run.launch_graph import _switch_times, main, ProgressWatch
-from biped_control.nodes.recorder import cdr_stamp_ns
+from biped_control.nodes.cdr import cdr_stamp_ns
 from biped_control.run.summary import run_folder
 from biped_control.params import ConfigError, default_config_path, load_limits
 

@@ -37,7 +37,7 @@ from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory
 
 from ..plant.model import COORDS
-from . import window_cdr
+from . import cdr
 from .common import BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
 from .programs import (grid_start, knots_ns, make_schedule, PROGRAM_PARAMS, ProgramClock,
                        switch_to, window_rule)
@@ -79,13 +79,13 @@ class FunctionGenerator(BipedNode):
         """Return the program over [now, now + window] as a JointTrajectory's CDR bytes.
 
         Each knot holds the position, velocity and acceleration of the drive; built with
-        numpy (:mod:`.window_cdr`), not with rclpy's message classes.
+        numpy (:mod:`.cdr`), not with rclpy's message classes.
         """
         n = self.p['points']
         ns = knots_ns(now, self.p['window'], n)
         # the schedule holds the first pose before t0 and blends a new (S, T) in at a step
         q, dq, ddq = self.schedule.evaluate(ns / 1e9, self.index)
-        return window_cdr.encode(int(ns[0]), [self.p['joint']], ns - ns[0], q, dq, ddq)
+        return cdr.encode(int(ns[0]), [self.p['joint']], ns - ns[0], q, dq, ddq)
 
     def window_at(self, now: float) -> JointTrajectory:
         """Return the program over [now, now + window] as a JointTrajectory."""

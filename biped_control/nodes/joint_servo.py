@@ -57,7 +57,7 @@ from ..params import load_limits
 from .common import (BipedNode, bounded, load_synergy, ParameterSpec,
                      POSITION_LIMIT, QOS_CONTROL, QOS_PROGRAM, RATE_LIMIT, run_node,
                      STORE_HORIZON_NS, TickJoin, valid_stamp_ns, VALUE_LIMIT)
-from . import window_cdr
+from . import cdr
 from .programs import SERVO_PARAMS, servo_bank
 
 PARAMS = (
@@ -90,32 +90,30 @@ _COORD_LIST = list(COORDS)
 WINDOWS = 4
 
 
-def _window(w: window_cdr.Window, column: int) -> ProgramWindow:
+def _window(w: cdr.Window, column: int) -> ProgramWindow:
     # knot times in integer ns, then seconds: one knot is the same float in every window
     return ProgramWindow((w.stamp_ns + w.times_ns) / 1e9, w.positions[:, column],
                          w.velocities[:, column])
 
 
-def read_window(data, n: int | None = None) -> window_cdr.Window | str:
+def read_window(data, n: int | None = None) -> cdr.Window | str:
     """Return the checked window of ``n`` drives in ``data``, or why it is refused.
 
     ``n``: the drives each point must hold (None: as many as the window names).
     ``data``: the CDR bytes of a JointTrajectory (the servo's raw subscriptions; numpy reads
     the windows the generators publish, rclpy anything else) or a JointTrajectory object.
     """
-    if isinstance(data, bytes):
-        w = window_cdr.decode(data)
-        if w is None:
+    w = cdr.decode(data) if isinstance(data, bytes) else None
+    if w is None:
+        if isinstance(data, bytes):
             try:
                 data = deserialize_message(data, JointTrajectory)
             except Exception as exc:        # noqa: B902 - any undecodable payload is refused
                 return f'not a JointTrajectory ({type(exc).__name__})'
-    if not isinstance(data, bytes):
-        w = window_cdr.from_message(data, len(data.joint_names) if n is None else n)
+        w = cdr.from_message(data, len(data.joint_names) if n is None else n)
         if isinstance(w, str):
             return w
-    return window_cdr.check(w, len(w.names) if n is None else n, POSITION_LIMIT,
-                            RATE_LIMIT) or w
+    return cdr.check(w, len(w.names) if n is None else n, POSITION_LIMIT, RATE_LIMIT) or w
 
 
 class WindowStore:

@@ -47,7 +47,7 @@ from ..blocks.load_estimate import LoadEstimator, planned_at, planned_vertical_f
 from ..blocks.program import LoadProgram
 from ..plant.model import BipedModel, COORDS
 from ..blocks.servo import equivalent_input
-from . import window_cdr
+from . import cdr
 from .common import (BipedNode, check_foot_forces, load_synergy, ParameterSpec, QOS_CONTROL,
                      QOS_PROGRAM, run_node, stamp_ns)
 from .programs import (grid_start, knots_ns, make_schedule, PROGRAM_PARAMS, ProgramClock,
@@ -158,7 +158,7 @@ class LoadFeedforward(BipedNode):
         """Return the window of equivalent inputs starting at clock time ``now`` (CDR bytes).
 
         Each knot holds K_j (positions), its rate (velocities) and the nominal load F_L
-        (effort) of the eight drives; built with numpy (:mod:`.window_cdr`).
+        (effort) of the eight drives; built with numpy (:mod:`.cdr`).
         """
         n = self.p['points']
         ns = knots_ns(now, self.p['window'], n, extra=1)   # one extra point each side: central
@@ -168,7 +168,7 @@ class LoadFeedforward(BipedNode):
             self.saturated += 1
         dK = ((K[2:] - K[:-2]) / (2 * h))
         K, F, ns = K[1:-1], F[1:-1], ns[1:-1]
-        return window_cdr.encode(int(ns[0]), COORDS, ns - ns[0], K, dK, effort=F)
+        return cdr.encode(int(ns[0]), COORDS, ns - ns[0], K, dK, effort=F)
 
     def window_at(self, now: float) -> JointTrajectory:
         """Return the window of equivalent inputs starting at clock time ``now``."""

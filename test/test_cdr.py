@@ -12,14 +12,16 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Program windows as CDR bytes (nodes.window_cdr) against rclpy's own serializer."""
+"""The CDR bytes of nodes.cdr (message lengths, program windows) against other serializers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from rosbags.typesys import get_typestore, Stores
 
 pytestmark = pytest.mark.ros
+TYPES = get_typestore(Stores.ROS2_JAZZY)
 
 CASES = [(['l_knee'], 41, True, False), ([f'j{i}' for i in range(8)], 41, False, True),
          (['abc', 'de'], 3, True, True), (['x'], 2, False, False)]
@@ -42,7 +44,7 @@ def _reference(names, t, q, v, a, e):
 
 def _wire(msg) -> bytes:
     """Return ``msg`` as it comes off the wire (rclpy's bytes cut to the CDR length)."""
-    from biped_control.nodes.recorder import cdr_bytes
+    from biped_control.nodes.cdr import cdr_bytes
     return cdr_bytes(msg)
 
 
@@ -52,7 +54,7 @@ def test_encode_is_what_rclpy_reads_and_decode_reads_rclpy(names, n, acc, eff) -
     from rclpy.serialization import deserialize_message
     from trajectory_msgs.msg import JointTrajectory
 
-    from biped_control.nodes.window_cdr import decode, encode
+    from biped_control.nodes.cdr import decode, encode
     rng = np.random.default_rng(n)
     q, v, a, e = (rng.normal(size=(n, len(names))) for _ in range(4))
     a, e = (a if acc else None), (e if eff else None)
@@ -74,7 +76,7 @@ def test_decode_leaves_other_messages_to_rclpy() -> None:
     """Points of different lengths, a short or long buffer, big endian, noise: None."""
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from biped_control.nodes.window_cdr import decode
+    from biped_control.nodes.cdr import decode
     ragged = JointTrajectory(joint_names=['a'], points=[
         JointTrajectoryPoint(positions=[1.0], velocities=[1.0]),
         JointTrajectoryPoint(positions=[1.0, 2.0], velocities=[1.0])])
@@ -94,7 +96,7 @@ def test_the_servo_reads_bytes_and_objects_alike() -> None:
     from trajectory_msgs.msg import JointTrajectory
 
     from biped_control.nodes.joint_servo import read_window
-    from biped_control.nodes.window_cdr import encode
+    from biped_control.nodes.cdr import encode
     t = np.arange(5, dtype=np.int64) * 5_000_000
     q = np.linspace(0, 1, 10).reshape(5, 2)
     data = encode(2_000_000_000, ['a', 'b'], t, q, -q)
@@ -111,3 +113,50 @@ def test_the_servo_reads_bytes_and_objects_alike() -> None:
     assert read_window(data, 1).startswith('a point has 2 positions')
     assert read_window(b'\x00\x01\x00\x00garbage', 1).startswith('not a JointTrajectory')
     assert read_window(encode(0, ['a'], t[:1], q[:1, :1], q[:1, :1]), 1).startswith('1 points')
+
+
+def _messages():
+    from geometry_msgs.msg import PoseStamped, Vector3Stamped
+    from sensor_msgs.msg import Imu, JointState
+    out = []
+    for n, (p, v, e) in enumerate(((0, 0, 6), (0, 0, 0), (6, 0, 6), (0, 6, 6), (8, 8, 8),
+                                   (1, 0, 0))):
+        m = JointState(name=[f'j{k}' for k in range(max(p, v, e, 1))], position=[0.5] * p,
+                       velocity=[-1.25] * v, effort=[3.0 + k for k in range(e)])
+        m.header.frame_id = 'xyz'[:n % 4]
+        m.header.stamp.sec, m.header.stamp.nanosec = n, 1000 * n
+        out.append((m, 'sensor_msgs/msg/JointState'))
+    imu = Imu()
+    imu.header.frame_id = 'imu'
+    imu.angular_velocity.y = 0.25
+    out.append((imu, 'sensor_msgs/msg/Imu'))
+    ps = PoseStamped()
+    ps.header.frame_id = 'world'
+    ps.pose.position.x = 1.5
+    out.append((ps, 'geometry_msgs/msg/PoseStamped'))
+    out.append((Vector3Stamped(), 'geometry_msgs/msg/Vector3Stamped'))
+    return out
+
+
+def test_cdr_bytes_are_the_wire_length_and_decode() -> None:
+    """The recorder's bytes of a message object have rosbags' exact CDR length and content.
+
+    rosbags' serializer is independent of rclpy's; rclpy's serialize_message is longer for
+    every JointState with an empty sequence here (its buffer's estimate).
+    """
+    from rclpy.serialization import serialize_message
+
+    from biped_control.nodes.cdr import cdr_bytes
+    longer = 0
+    for msg, ty in _messages():
+        data = cdr_bytes(msg)
+        back = TYPES.deserialize_cdr(data, ty)          # refuses trailing bytes
+        assert len(data) == len(TYPES.serialize_cdr(back, ty)), ty
+        longer += len(serialize_message(msg)) > len(data)
+        if ty.endswith('JointState'):
+            assert list(back.name) == list(msg.name)
+            for f in ('position', 'velocity', 'effort'):
+                np.testing.assert_array_equal(getattr(back, f), getattr(msg, f))
+            assert back.header.frame_id == msg.header.frame_id
+            assert back.header.stamp.nanosec == msg.header.stamp.nanosec
+    assert longer >= 4
