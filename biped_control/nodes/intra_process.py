@@ -20,7 +20,8 @@ one process is serialized, handed to DDS, taken and rebuilt as a Python object: 
 publish and as much again per subscriber, seven times per control tick in the graph of
 Fig. 18 (docs/benchmarks.md, "The node graph: real-time factor in lock-step").
 :class:`IntraProcess` is that path for rclpy: launch_graph's composed mode turns it on for
-the process (:func:`enable`) before it makes the nodes, and every :class:`~biped_control.nodes.common.BipedNode` then
+the process (:func:`enable`) before it makes the nodes, and every
+:class:`~biped_control.nodes.common.BipedNode` then
 
 * subscribes to a served topic in the process only (no DDS reader), and
 * publishes on it through an :class:`IntraPublisher`: to the subscribers in the process, by
