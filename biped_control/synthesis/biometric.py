@@ -68,7 +68,7 @@ from scipy.optimize import least_squares
 
 from .gait import LegProgram, leg_ik, smoothstep
 from ..plant.model import BipedModel
-from ..params import ConfigError, get
+from ..params import ConfigError, fingerprint, get
 
 _DATA = Path(__file__).resolve().parent.parent / 'data'
 WINTER_FILE = _DATA / 'winterA1_derived_sagittal_angles_2pct.csv'
@@ -85,6 +85,12 @@ SWING_CLEARANCE = 0.012
 #: The joint accelerations of the program are kept below this multiple of Winter's peaks.
 ACC_BOUND = 1.5
 SWING_OUT = 0.84
+
+#: The pelvis fits of this process (BiometricProgram._fit_pelvis), by (biped fingerprint, gait,
+#: S): the fit does not depend on T, so the programs of one S at several T (the (S, T) map and
+#: library, Fig. 7's case) fit once.  A few dozen entries of some 60 floats each.
+_FITS: dict = {}
+_FITS_MAX = 64
 
 
 @dataclass(frozen=True)
@@ -439,7 +445,8 @@ class BiometricProgram(LegProgram):
         smooth periodic corrections (and the toe phase some extra heel rise) chosen by least
         squares: the closure of the double support (weight ``closure_weight`` per metre), the
         size of the corrections, their accelerations, the knee's range.  The step length L is
-        one of the unknowns.
+        one of the unknowns.  The solution is kept for the process (:data:`_FITS`): the same
+        biped, gait and S give the same corrections at any T.
         """
         b = self.bio
         K = b.correction_harmonics
@@ -488,15 +495,22 @@ class BiometricProgram(LegProgram):
             r.append(b.pelvis_weight * (Pdd / (9.81 * b.pelvis_accel)).ravel())
             return np.concatenate(r)
 
-        p0 = np.zeros(5 + 2 * K)
-        P0 = self._stance_pelvis(p0, np.array([0.0, 0.5]))
-        p0[0] = float(P0[1, 0] - P0[0, 0])
-        sol = least_squares(residual, p0, method='lm', xtol=1e-14, ftol=1e-14, max_nfev=20000)
-        self._params = sol.x
-        self.step = float(sol.x[0])
-        cl = closure(sol.x)
+        key = (fingerprint(self.bm.params), self.spec, self.S)
+        x = _FITS.get(key)
+        if x is None:
+            p0 = np.zeros(5 + 2 * K)
+            P0 = self._stance_pelvis(p0, np.array([0.0, 0.5]))
+            p0[0] = float(P0[1, 0] - P0[0, 0])
+            x = least_squares(residual, p0, method='lm', xtol=1e-14, ftol=1e-14,
+                              max_nfev=20000).x
+            if len(_FITS) >= _FITS_MAX:
+                _FITS.pop(next(iter(_FITS)))
+            _FITS[key] = x
+        self._params = x = x.copy()
+        self.step = float(x[0])
+        cl = closure(x)
         self.closure_error = float(np.max(np.hypot(cl[:, 0], cl[:, 1])))
-        c = self._corrections(sol.x, uu)
+        c = self._corrections(x, uu)
         self.correction_max_deg = [float(np.degrees(np.max(np.abs(c[:, k])))) for k in range(3)]
 
     def _build_joints(self):

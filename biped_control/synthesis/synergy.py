@@ -78,6 +78,10 @@ class SolverOptions:
     max_newton: int = 40         #: iterations of eq. 9
     fd_step: float = 1e-5        #: finite-difference step for dY^T/dY^0
     fd_rtol: float = 1e-7        #: integrator tolerance of the difference runs
+    #: the local method's steps are integrated at ``fd_rtol`` while J is at least this (an
+    #: error of about fd_rtol |Y| is far below J there); below it, and for the J it returns,
+    #: at ``rtol``
+    loose_above: float = 1e-3
     rtol: float = 1e-10
     atol: float = 1e-12
     y_limit: float = 1.2         #: |theta|, |psi| beyond this (rad) abort a half step as diverged
@@ -204,7 +208,9 @@ def solve_repeatability(hs: HalfStep, y0: np.ndarray | None = None) -> tuple:
     and keeps it current by Broyden's secant update along its own steps (a fresh difference
     matrix is computed only when a step fails to reduce J), so that each local iteration costs
     one integration.  Eq. 5's step length is adapted: the step that would zero J if J were
-    linear along -grad J, halved until J decreases.
+    linear along -grad J, halved until J decreases.  The gradient method's steps, and the local
+    method's while J >= ``opts.loose_above``, are integrated at the looser ``fd_rtol`` (their
+    error is far below J); the local method's last steps and the J returned at ``rtol``.
 
     With ``opts.local_first`` the local method runs first, from ``y0``; only if it stalls
     does the solver start again from ``y0`` in the paper's order, gradient method first (the
@@ -276,13 +282,19 @@ def _solve(hs: HalfStep, y0, max_gradient: int, hist: list) -> tuple:
     # that J decreases monotonically (the paper: "if J is changing strictly monotonously, the
     # method can be used also when the phase coordinate differs considerably").
     # eqs. 8, 9, 17, 18: the local method, phi = A^-1 q
-    if ng:                          # the local method works at the full tolerance
+    if ng:                          # the local method: J evaluated anew at the full tolerance
         r, yT, J = evaluate(y)
     fresh = False
     if D is None and J >= o.j_tol:  # (a start already within j_tol needs no matrix)
         D, _ = hs.sensitivity(y, yT)
         fresh = True
-    while J >= o.j_tol and nn < o.max_newton:
+    loose = False                   # whether the current J comes from a looser integration
+    while (J >= o.j_tol or loose) and nn < o.max_newton:
+        if J < o.j_tol:             # converged on a loose J: check it at the full tolerance
+            r, yT, J = evaluate(y)
+            loose = False
+            hist.append(('check', J))
+            continue
         Amat = D + np.diag(flip)      # eq. 18: A = dY^T/dY^0 + diag(1, -1, 1, -1)
         q = np.array([-yT[0] - y[0], y[1] - yT[1], -yT[2] - y[2], y[3] - yT[3]])   # eq. 17
         try:
@@ -291,9 +303,10 @@ def _solve(hs: HalfStep, y0, max_gradient: int, hist: list) -> tuple:
             raise SynthesisError('the sensitivity matrix A of eq. 18 is singular') from None
         nn += 1
         lam = 1.0                   # eq. 9: eps chosen small enough for J to decrease
+        tol = o.fd_rtol if J >= o.loose_above else None
         while lam >= 1.0 / 16:
             step = lam * phi
-            rc, yTc, Jc = evaluate(y + step)
+            rc, yTc, Jc = evaluate(y + step, tol)
             if Jc < J:
                 break
             lam *= 0.5
@@ -301,6 +314,7 @@ def _solve(hs: HalfStep, y0, max_gradient: int, hist: list) -> tuple:
             D = D + np.outer(yTc - yT - D @ step, step) / float(np.dot(step, step))
             y, r, yT, J = y + step, rc, yTc, Jc
             fresh = False
+            loose = tol is not None
         elif not fresh:             # the secant matrix has gone stale: difference it anew
             D, _ = hs.sensitivity(y, yT)
             fresh = True
