@@ -58,7 +58,6 @@ synthesized samples).
 
 from __future__ import annotations
 
-import cmath
 from dataclasses import dataclass
 import math
 from pathlib import Path
@@ -384,12 +383,6 @@ class LegProgram:
         a, b = self._ab[:K], self._ab[K:]
         self._W = np.block([[a, k * b, -k ** 2 * a], [b, -k * a, -k ** 2 * b]])   # (2K, 9)
         self._w0 = np.concatenate([self._a0, np.zeros(6)])
-        # the scalar path of legs_all: Re(z^k (a_k - i b_k)) = a_k cos k w t + b_k sin k w t with
-        # z = exp(i w t), the powers z^k by a running product (one exponential, no per-harmonic
-        # trigonometry); the right leg, half a period later, has (-1)^k z^k (k w T/2 = k pi)
-        self._Wc = np.ascontiguousarray(self._W[:K] - 1j * self._W[K:])         # (K, 9)
-        self._w = 2 * np.pi / self.T
-        self._sides = np.stack([np.ones(K), (-1.0) ** np.arange(1, K + 1)])     # (2, K)
         self.harmonics = harmonics
         self.fit_error = float(np.max(np.abs(self._series(t)[0] - q_left)))
 
@@ -405,9 +398,9 @@ class LegProgram:
         ``t`` may be a scalar (each of shape (6,)) or an array (each of shape (n, 6)).
         """
         tt = np.asarray(t, dtype=float)
-        if tt.ndim == 0:            # the integrator's case: the same sums, less overhead
-            z = np.full(self.harmonics, cmath.exp(1j * self._w * float(tt)))
-            x = ((np.cumprod(z) * self._sides) @ self._Wc).real + self._w0          # (2, 9)
+        if tt.ndim == 0:            # the integrator's case: the same arithmetic, less overhead
+            ph = np.array((tt, tt + self.half))[:, None] * self._k                  # (2, K)
+            x = np.concatenate([np.cos(ph), np.sin(ph)], axis=-1) @ self._W + self._w0
             x = x.reshape(18)[_LEGS_ORDER]
             return x[0], x[1], x[2]
         # left, right (half a period later); each leg's (hip, knee, ankle) with two derivatives
