@@ -37,7 +37,6 @@ from .gait import GAIT_KINDS, load_gait, make_program
 from ..plant.model import BipedModel, COORDS
 from ..params import ConfigError, load_params
 from .synergy import SolverOptions, Synergy, SynthesisError, synthesize
-from ..run import plots
 
 _PSI, _THETA = COORDS.index('trunk_pitch'), COORDS.index('frontal')
 
@@ -49,6 +48,7 @@ def summary(syn: Synergy, bm: BipedModel | None = None) -> dict:
     single support with the anchor flat and with the transducer method valid:
     :func:`biped_control.blocks.transducer.planned_validity`).
     """
+    from ..run import plots         # matplotlib: not imported by the command line's error paths
     m = dict(syn.meta)
     if bm is not None:
         from ..blocks.transducer import planned_validity
@@ -103,6 +103,7 @@ def write_outputs(syn: Synergy, prog, bm: BipedModel, folder: Path,
     s = summary(syn, bm)
     (folder / 'summary.json').write_text(json.dumps(s, indent=2))
     if make_plots:
+        from ..run import plots
         plots.phase_plane(syn, folder / 'phase_plane.png')
         plots.zmp_path(syn, bm, folder / 'zmp_path.png')
         plots.zmp_on_foot(syn, bm, folder / 'zmp_on_foot.png')
@@ -333,6 +334,7 @@ def main(argv=None) -> int:
         (args.out / 'map').mkdir(parents=True, exist_ok=True)
         (args.out / 'map' / 'map.json').write_text(json.dumps(recs, indent=2))
         if not args.no_plots:
+            from ..run import plots
             plots.st_map(recs, args.out / 'map' / 'st_map.png', 'level')
         index['map'] = {'points': len(recs), 'plausible': sum(r['plausible'] for r in recs)}
     if args.library:
