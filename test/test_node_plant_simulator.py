@@ -232,9 +232,12 @@ def test_same_commands_give_the_same_states(rclpy_context, synergy_file, spin_un
 
 
 def test_realtime_steps_on_its_own_until_duration(rclpy_context, synergy_file, spin_until):
-    """Realtime mode steps without commands (zero demand) and stops at duration."""
+    """Realtime started at once (realtime_start: matched) steps without commands, zero demand.
+
+    And it stops at duration.
+    """
     plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: np.zeros(8),
-                              mode='realtime', duration=0.02)
+                              mode='realtime', duration=0.02, realtime_start='matched')
     probe.answer = 0
     assert spin_until(ex, lambda: plant.finished)
     assert plant.tick == 10
@@ -243,6 +246,31 @@ def test_realtime_steps_on_its_own_until_duration(rclpy_context, synergy_file, s
     # the drives ran on zero valve demands (their torques: the tachometer loops' alone)
     assert list(plant.newest) == [0.0] * 8
     assert list(probe.states[-1].effort) == list(plant.plant.torques)
+    plant.destroy_node()
+    probe.destroy_node()
+
+
+def test_realtime_holds_tick_0_until_every_drive_answered(rclpy_context, synergy_file,
+                                                          spin_until):
+    """The default realtime start: tick 0 is held, re-published, until all 8 drives answer.
+
+    With 7 servos answering the plant stays at tick 0 for 0.5 s of wall time and publishes
+    tick 0 again (the hold's 0.2 s timer); once the 8th answers, the wall clock starts and
+    the plant steps to its duration.
+    """
+    import time
+    plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: np.zeros(8),
+                              mode='realtime', duration=0.02)
+    probe.answer = 7
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.02)
+    assert plant.tick == 0 and not plant.started and plant._rt_t0 is None
+    assert len(probe.states) >= 2 and {_ns(m.header.stamp) for m in probe.states} == {0}
+    probe.answer = 8
+    probe.on_state(probe.states[-1])             # the 8th drive answers tick 0
+    assert spin_until(ex, lambda: plant.finished)
+    assert plant.started and plant.tick == 10
     plant.destroy_node()
     probe.destroy_node()
 

@@ -33,7 +33,11 @@ Modes
     sequence gives the same states (MuJoCo's step is deterministic; nothing depends on wall
     time).
     realtime: a wall-clock timer at ``control_period`` steps the plant with the newest command
-    of each drive (zero torque before its first), without waiting.  The plant is the world:
+    of each drive, without waiting.  It starts when every drive has answered tick 0
+    (``realtime_start: commands``, the default; tick 0 is re-published every 0.2 s until
+    then), as a machine's servos are on before it is released from its stand; with
+    ``realtime_start: matched`` at once, a drive commanding zero torque until its first
+    command.  The plant is the world:
     its time follows the wall clock from tick 0 on, so when a timer callback comes late (the
     executor was busy) it steps every tick that was due, on the commands it has, and
     publishes the state of the newest (the ticks stepped without being published are counted
@@ -103,6 +107,11 @@ PARAMS = (
     ParameterSpec('mode', 'lockstep', 'lockstep: step when all 8 commands of the tick are in; '
                   'realtime: step on a wall-clock timer', read_only=True,
                   choices=('lockstep', 'realtime')),
+    ParameterSpec('realtime_start', 'commands', 'realtime: commands: hold tick 0 (re-published '
+                  'every 0.2 s) until every drive has answered it, then start the wall clock '
+                  '(the servos are on before the biped is released); matched: start once the '
+                  'start_* subscribers and publishers have matched', read_only=True,
+                  choices=('commands', 'matched')),
     ParameterSpec('duration', 0.0, 'sim time (s) after which the plant stops stepping; '
                   '0 = forever', lo=0.0, hi=1e9),
     ParameterSpec('push_duration', 0.1, 'how long (s) a push on topic push lasts',
@@ -219,6 +228,8 @@ class PlantSimulator(BipedNode):
         else:
             self._kick = None
             self._rt = self.create_timer(period, self._on_realtime, clock=wall, autostart=False)
+            self._hold = self.create_timer(KICK_PERIOD, self._on_hold, clock=wall,
+                                           autostart=False)
         self.create_timer(1.0, self._diagnostics, clock=wall)
         self.get_logger().info(
             f"{self.p['mode']}: {self.synergy.meta['gait']} S = {self.synergy.meta['S']:g}, "
@@ -393,8 +404,21 @@ class PlantSimulator(BipedNode):
         self._first_done = True
         self.publish_tick()
         if self.p['mode'] == 'realtime':
-            self._rt_t0 = time.perf_counter() - self.tick * self.period_ns / 1e9
-            self._rt.reset()
+            if self.p['realtime_start'] == 'matched':
+                self._start_realtime()
+            else:
+                self._hold.reset()
+
+    def _start_realtime(self) -> None:
+        """Start the world: tick 0 is now on the wall clock, the stepping timer runs."""
+        self._hold.cancel()
+        self._rt_t0 = time.perf_counter() - self.tick * self.period_ns / 1e9
+        self._rt.reset()
+
+    def _on_hold(self) -> None:
+        """Realtime, before every drive answered tick 0: publish tick 0 again (late joiners)."""
+        if self._rt_t0 is None and not self.finished:
+            self.publish_tick(force_clock=True)
 
     def _on_kick(self) -> None:
         """Re-publish the current tick (and /clock) when lock-step has not advanced for a while.
@@ -506,6 +530,9 @@ class PlantSimulator(BipedNode):
                     self.counters['stale_commands'] += 1
                     continue
                 self.newest[k], self.newest_ns[k] = float(v), ns
+            if self._rt_t0 is None and self._first_done and bool(np.all(self.newest_ns >= 0)):
+                self.started = True              # every drive answered tick 0: release it
+                self._start_realtime()
             return
         now = self.tick * self.period_ns
         if ns == now - self.period_ns and self.tick > 0:
