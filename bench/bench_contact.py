@@ -1,0 +1,162 @@
+# Copyright 2026 The biped_control Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Benchmark: which transducer pad unloads in single support, and the ticks without force.
+
+The reference loop (biped_control.run.control_loop.run, lock-step, 500 Hz) on the shipped level
+synergy with the transducer path, Plant.step wrapped to read the pads after every physics step:
+
+1. per tenth of the half step, over the ticks of measured single support after 2 s: the
+   stance foot's pad forces (median; A the heel, the toe pads named outer and inner: B is the
+   left foot's outer pad, C the right foot's), the share of ticks in which each carries less
+   than the transducer method's 10 N, and the share in which the method is valid;
+2. every tick without ground force, at the resolution of the physics step: the time since the
+   programmed heel strike, the pad that carried the foot the step before, its force before and
+   after, and the height of its sphere above the ground at the tick (MuJoCo's geom distance).
+
+Writes docs/bench/contact.md (or --out).  Usage (about 30 s):
+
+    python bench/bench_contact.py [--synergy out/synergy/level/synergy.npz] [--seconds 12]
+"""
+
+import argparse
+from pathlib import Path
+import sys
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from biped_control.blocks.transducer import (forces_from_moments, LOAD_THRESHOLD,  # noqa: E402
+                                             measured_support)
+from biped_control.plant import simulation  # noqa: E402
+from biped_control.plant.model import BipedModel, SIDES, TRANSDUCERS  # noqa: E402
+from biped_control.run import control_loop as cl  # noqa: E402
+from biped_control.synergy_file import CONTACT_CODES, Synergy  # noqa: E402
+
+
+def walk(path: str, seconds: float) -> tuple:
+    """Walk with the transducer path; return (record, per-step times, forces, pad heights)."""
+    import mujoco
+    syn = Synergy.load(path)
+    steps = []
+    step = simulation.Plant.step
+
+    def recording(self, torques, n_substeps=1):
+        m = self.model
+        ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, 'ground')
+        pads = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f'{sd}_pad_{nm}')
+                for sd in SIDES for nm in TRANSDUCERS]
+        ft = np.zeros(6)
+        for _ in range(int(n_substeps)):
+            step(self, torques, 1)
+            f = self.transducer_forces()
+            h = [mujoco.mj_geomDistance(m, self.data, g, ground, 0.01, ft) for g in pads]
+            steps.append((float(self.data.time), f, np.array(h)))
+    simulation.Plant.step = recording
+    try:
+        res = cl.run(syn, seconds, compensation='transducer')
+    finally:
+        simulation.Plant.step = step
+    t = np.array([s[0] for s in steps])
+    return syn, res, t, np.array([s[1] for s in steps]), np.array([s[2] for s in steps])
+
+
+def planned(syn: Synergy) -> tuple:
+    """Return (phase in the half step, pads A/outer/inner) of the program's single support.
+
+    The pad forces a plant walking the program exactly would measure: the whole weight at the
+    ZMP law's point, statically determinate on three pads (as blocks.transducer's
+    planned_validity).
+    """
+    bm = BipedModel()
+    td = bm.params.transducers
+    weight = float(np.sum(bm.analysis.body_mass)) * float(-bm.analysis.opt.gravity[2])
+    single = np.asarray(syn.contact, int)[:, 1] == CONTACT_CODES['swing']
+    rel = (np.asarray(syn.zmp, float) - np.asarray(syn.anchor_pos, float))[single, :2]
+    abc = np.array([forces_from_moments(weight, 0.0, 0.0, float(td.d1), float(td.d2),
+                                        float(td.s), point=p) for p in rel])
+    left = np.asarray(syn.anchor, int)[single] == 0
+    P = np.stack([abc[:, 0], np.where(left, abc[:, 1], abc[:, 2]),
+                  np.where(left, abc[:, 2], abc[:, 1])], axis=1)
+    h = syn.period / 2
+    return (np.asarray(syn.t, float)[single] % h) / h, P
+
+
+def main() -> None:
+    """Walk, tabulate, write the markdown."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--synergy', default='out/synergy/level/synergy.npz')
+    ap.add_argument('--seconds', type=float, default=12.0)
+    ap.add_argument('--out', default='docs/bench/contact.md')
+    args = ap.parse_args()
+    syn, res, ts, fs, hs = walk(args.synergy, args.seconds)
+    t, F = res['t'], res['forces']
+    h = syn.period / 2
+    ms = measured_support(F)
+    stance, pads = ms['stance'], ms['pads']
+    # the toe pads as outer / inner: B (+y) is the left foot's outer one, C the right foot's
+    outer = np.where(stance == 0, pads[:, 1], pads[:, 2])
+    inner = np.where(stance == 0, pads[:, 2], pads[:, 1])
+    P = np.stack([pads[:, 0], outer, inner], axis=1)
+    phase = (t % h) / h
+    keep = (t > 2.0) & ms['single']
+    lines = ['# The transducer pads in single support, and the ticks without ground force', '',
+             f'`python bench/bench_contact.py --seconds {args.seconds:g}` on `{args.synergy}` '
+             '(the reference loop, lock-step, 500 Hz, the transducer path; the pads read after '
+             'every physics step of 1 ms).', '',
+             '## Which pad unloads', '',
+             'Measured single support after 2 s, per tenth of the half step (from the '
+             'programmed heel strike): the stance foot\'s pad forces (median, N), the share of '
+             f'ticks in which a pad carries less than {LOAD_THRESHOLD:g} N, the share in '
+             'which the transducer method is valid (all three loaded).', '',
+             '| phase | ticks | A, outer, inner N | under 10 N: A, outer, inner | valid | '
+             'planned A, outer, inner N |',
+             '|---|---|---|---|---|---|']
+    ph_p, P_p = planned(syn)
+    for b in range(10):
+        sel = keep & (phase >= b / 10) & (phase < (b + 1) / 10)
+        if not sel.any():
+            lines.append(f'| {b / 10:.1f} | 0 | - | - | - |')
+            continue
+        med = np.median(P[sel], axis=0)
+        low = np.mean(P[sel] < LOAD_THRESHOLD, axis=0)
+        sp = (ph_p >= b / 10) & (ph_p < (b + 1) / 10)
+        pl = ', '.join(f'{v:.0f}' for v in np.median(P_p[sp], axis=0)) if sp.any() else '-'
+        lines.append(f'| {b / 10:.1f} | {int(sel.sum())} | {med[0]:.0f}, {med[1]:.0f}, '
+                     f'{med[2]:.0f} | {100 * low[0]:.0f}, {100 * low[1]:.0f}, '
+                     f'{100 * low[2]:.0f} % | {100 * np.mean(ms["valid"][sel]):.0f} % | {pl} |')
+    lines += ['', f'Valid in {100 * np.sum(ms["valid"][keep]) / max(1, keep.sum()):.0f} % of '
+              'the measured single support after 2 s.', '',
+              '## The ticks without ground force', '',
+              'At each tick whose six pad forces are all zero: the time since the last '
+              'programmed heel strike, the pad that carried the most the physics step '
+              'before, its force one step before and one step after, and the height of that '
+              'pad\'s sphere above the ground at the tick (negative: in the ground).', '',
+              '| tick s | since the strike ms | pad | force before, after N | height um |',
+              '|---|---|---|---|---|']
+    names = [f'{sd}_{nm}' for sd in SIDES for nm in TRANSDUCERS]
+    for k in np.where(F.sum(axis=1) <= 0.0)[0]:
+        i = int(np.argmin(np.abs(ts - t[k])))
+        p = int(np.argmax(fs[i - 1]))
+        since = 1e3 * (t[k] - h * np.floor(t[k] / h))
+        lines.append(f'| {t[k]:.3f} | {since:.0f} | {names[p]} | {fs[i - 1, p]:.0f}, '
+                     f'{fs[i + 1, p]:.0f} | {1e6 * hs[i, p]:+.2f} |')
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text('\n'.join(lines) + '\n')
+    print('\n'.join(lines))
+
+
+if __name__ == '__main__':
+    main()
