@@ -21,7 +21,9 @@ synergy with the transducer path, Plant.step wrapped to read the pads after ever
    stance foot's pad forces (median; A the heel, the toe pads named outer and inner: B is the
    left foot's outer pad, C the right foot's), the share of ticks in which each carries less
    than the transducer method's 10 N, and the share in which the method is valid;
-2. every tick without ground force, at the resolution of the physics step: the time since the
+2. the centre of pressure against the ZMP that the plant's own motion requires (inverse
+   dynamics of its q, q', q'' on the contact-free model), and against the law, per tenth;
+3. every tick without ground force, at the resolution of the physics step: the time since the
    programmed heel strike, the pad that carried the foot the step before, its force before and
    after, and the height of its sphere above the ground at the tick (MuJoCo's geom distance).
 
@@ -52,6 +54,8 @@ def walk(path: str, seconds: float) -> tuple:
     syn = Synergy.load(path)
     steps = []
     step = simulation.Plant.step
+    am = BipedModel().analysis              # the same bodies, no contacts, no constraints
+    ad = mujoco.MjData(am)
 
     def recording(self, torques, n_substeps=1):
         m = self.model
@@ -61,16 +65,31 @@ def walk(path: str, seconds: float) -> tuple:
         ft = np.zeros(6)
         for _ in range(int(n_substeps)):
             step(self, torques, 1)
-            f = self.transducer_forces()
+            f = self.transducer_forces()           # brings the derived quantities up to date
             h = [mujoco.mj_geomDistance(m, self.data, g, ground, 0.01, ft) for g in pads]
-            steps.append((float(self.data.time), f, np.array(h)))
+            steps.append((float(self.data.time), f, np.array(h), id_zmp(self.data)))
+
+    def id_zmp(d) -> np.ndarray:
+        """Return the ZMP on z = 0 that the plant's own motion (q, q', q'') requires.
+
+        Inverse dynamics on the contact-free model: the free joint's force is the ground
+        reaction the motion needs (as synthesis.zmp.ZmpDynamics.zmp_point computes it).
+        """
+        ad.qpos[:], ad.qvel[:], ad.qacc[:] = d.qpos, d.qvel, d.qacc
+        mujoco.mj_inverse(am, ad)
+        F = ad.qfrc_inverse[0:3]
+        MO = ad.xmat[1].reshape(3, 3) @ ad.qfrc_inverse[3:6] + np.cross(ad.qpos[0:3], F)
+        if not F[2] > 1.0:
+            return np.full(2, np.nan)
+        return np.array([-MO[1] / F[2], MO[0] / F[2]])
     simulation.Plant.step = recording
     try:
         res = cl.run(syn, seconds, compensation='transducer')
     finally:
         simulation.Plant.step = step
     t = np.array([s[0] for s in steps])
-    return syn, res, t, np.array([s[1] for s in steps]), np.array([s[2] for s in steps])
+    return (syn, res, t, np.array([s[1] for s in steps]), np.array([s[2] for s in steps]),
+            np.array([s[3] for s in steps]))
 
 
 def planned(syn: Synergy) -> tuple:
@@ -101,7 +120,7 @@ def main() -> None:
     ap.add_argument('--seconds', type=float, default=12.0)
     ap.add_argument('--out', default='docs/bench/contact.md')
     args = ap.parse_args()
-    syn, res, ts, fs, hs = walk(args.synergy, args.seconds)
+    syn, res, ts, fs, hs, zid = walk(args.synergy, args.seconds)
     t, F = res['t'], res['forces']
     h = syn.period / 2
     ms = measured_support(F)
@@ -137,8 +156,30 @@ def main() -> None:
         lines.append(f'| {b / 10:.1f} | {int(sel.sum())} | {med[0]:.0f}, {med[1]:.0f}, '
                      f'{med[2]:.0f} | {100 * low[0]:.0f}, {100 * low[1]:.0f}, '
                      f'{100 * low[2]:.0f} % | {100 * np.mean(ms["valid"][sel]):.0f} % | {pl} |')
+    # the ZMP the plant's motion requires, at the ticks (the state after the step ending there)
+    at = np.clip(np.searchsorted(ts, t - 1e-9), 0, len(ts) - 1)
+    zid_t = np.where((np.abs(ts[at] - t) < 1e-6)[:, None], zid[at], np.nan)
+    cop, law = res['zmp'][:, :2], res['zmp_ref'][:, :2]
+    ok = keep & np.all(np.isfinite(zid_t), axis=1) & np.all(np.isfinite(cop), axis=1)
+    gap = np.linalg.norm(cop[ok] - zid_t[ok], axis=1)
+    out = np.where(stance == 0, 1.0, -1.0)        # lateral: + outward of the stance foot
     lines += ['', f'Valid in {100 * np.sum(ms["valid"][keep]) / max(1, keep.sum()):.0f} % of '
               'the measured single support after 2 s.', '',
+              '## Where the centre of pressure goes', '',
+              'The pads\' centre of pressure is the ZMP that the plant\'s own motion requires '
+              '(inverse dynamics of its q, q\', q\'\' on the contact-free model): they differ '
+              f'by {1e3 * np.median(gap):.4f} mm (median; max {1e3 * np.max(gap):.3f} mm) over '
+              f'{int(ok.sum())} ticks of single support. So the error against the law is the '
+              'motion\'s, not a model\'s. Per tenth of the half step, the median of the centre of '
+              'pressure minus the law (cm; x forward, y outward of the stance foot):', '',
+              '| phase | x cm | y outward cm |', '|---|---|---|']
+    for b in range(10):
+        sel = ok & (phase >= b / 10) & (phase < (b + 1) / 10)
+        if sel.any():
+            d = cop[sel] - law[sel]
+            lines.append(f'| {b / 10:.1f} | {100 * np.median(d[:, 0]):+.2f} | '
+                         f'{100 * np.median(d[:, 1] * out[sel]):+.2f} |')
+    lines += ['',
               '## The ticks without ground force', '',
               'At each tick whose six pad forces are all zero: the time since the last '
               'programmed heel strike, the pad that carried the most the physics step '
