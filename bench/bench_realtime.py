@@ -25,7 +25,7 @@ being published, the tick latency p99 (joint_states out to the last command in).
 idle machine; writes docs/bench/realtime.md (or --out).  Usage (about 35 min):
 
     python bench/bench_realtime.py [--seconds 60] [--runs 10] [--process-runs 3]
-        [--compensation none|gyro|transducer|auto] [--out FILE]
+        [--compensation none|gyro|transducer|auto] [--case processes-bank ...] [--out FILE]
 """
 
 import argparse
@@ -39,6 +39,8 @@ import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The cases' names for --case, in the table's order.
+CASES = ('composed-bank', 'processes-bank', 'composed-drive', 'processes-drive')
 
 
 def run_once(folder: Path, seconds: float, mode: str, period: float, bank: bool,
@@ -67,6 +69,8 @@ def main() -> None:
     ap.add_argument('--compensation', default=None,
                     choices=['none', 'gyro', 'transducer', 'auto'],
                     help="the compensator's path instead of config/graph.yaml's")
+    ap.add_argument('--case', action='append', choices=CASES,
+                    help='run only this case (repeatable; default: all four)')
     ap.add_argument('--out', default='docs/bench/realtime.md')
     args = ap.parse_args()
     comp = args.compensation
@@ -77,10 +81,13 @@ def main() -> None:
               args.process_runs),
              ('processes, 250 Hz, one servo per drive', 'processes', 0.004, False,
               args.process_runs)]
+    if args.case:
+        cases = [c for c, key in zip(cases, CASES) if key in args.case]
     lines = ['# The shipped graph in real time (issue 8)', '',
              f'`python bench/bench_realtime.py --seconds {args.seconds:g} --runs {args.runs} '
              f'--process-runs {args.process_runs}'
              + (f' --compensation {comp}' if comp else '')
+             + ''.join(f' --case {c}' for c in args.case or ())
              + '`: config/graph.yaml with `timing: realtime`, '
              f'{args.seconds:g} s per run, the whole Fig. 18 and the recorder. The plant follows '
              'the wall clock (it steps the ticks that were due when the executor comes late: '

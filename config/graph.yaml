@@ -11,6 +11,10 @@ graph:
                             # and out per tick: what real time needs, docs/bench/realtime.md);
                             # false: one node per drive, as drawn in Fig. 18 (the same results
                             # in lock-step)
+  background_nice: 10       # processes mode: the function generators and the load feedforward
+                            # (their windows reach ahead) run at this niceness, the launcher
+                            # (scenario, recorder) at half of it, so the control chain gets the
+                            # cores first on a loaded machine (0: all equal; docs/bench/realtime.md)
   sensor_delay: 0.0         # s (whole physics steps): the servos and the feedback blocks see
                             # the sensors this much late; the drives' tachometer loops act
                             # on the rate of the instant (it walks with 0.005: docs/benchmarks.md,

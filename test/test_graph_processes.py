@@ -131,6 +131,7 @@ def test_a_stopped_node_is_reported_as_a_hang_not_a_success(level_file, tmp_path
     """Processes mode: a servo stopped for good (SIGSTOP) ends the run with exit 1.
 
     With the reason in summary.json, after stall_timeout; not with exit 0 after 50 x duration.
+    Before, the processes' niceness (background_nice of config/graph.yaml) is checked.
     The stopped servo is the bank of the default graph (13 node processes; the graph of one
     servo per drive, 20, is started and ended in test_ctrl_c_stops_every_process).
     """
@@ -158,6 +159,14 @@ def test_a_stopped_node_is_reported_as_a_hang_not_a_success(level_file, tmp_path
             time.sleep(0.2)
         assert p.poll() is None, ''.join(lines)[-2000:]
         children = _descendants(p.pid)
+        # background_nice (config/graph.yaml: 10): the windows' publishers wait for a core,
+        # the control chain does not, the launcher (recorder, scenario) in between
+        nice = {n: os.getpriority(os.PRIO_PROCESS, _own_child(p.pid, f'__node:={n}'))
+                for n in ('fg_l_knee', 'load_feedforward', 'servo_bank', 'plant_simulator',
+                          'compensator')}
+        assert nice == {'fg_l_knee': 10, 'load_feedforward': 10, 'servo_bank': 0,
+                        'plant_simulator': 0, 'compensator': 0}, nice
+        assert os.getpriority(os.PRIO_PROCESS, p.pid) == 5
         os.kill(victim, signal.SIGSTOP)
         t_stop = time.monotonic()
         p.wait(timeout=60)

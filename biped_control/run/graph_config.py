@@ -38,7 +38,8 @@ GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'f
               'compensation', 'bandwidth_hz', 'frontal_bandwidth_hz', 'out', 'bag',
               'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
               'stall_timeout', 'sensor_delay', 'stability_monitor', 'replanner',
-              'load_estimate', 'plant_mass_scale', 'servo_bank', 'intra_process')
+              'load_estimate', 'plant_mass_scale', 'servo_bank', 'intra_process',
+              'background_nice')
 
 
 #: Wall time (s) without a tick after which a graph that has started counts as hung (the
@@ -87,6 +88,8 @@ def load_graph_config(path: str | None) -> dict:
             'stability_monitor': get(g, 'stability_monitor', 'graph', 'bool', default=False),
             'servo_bank': get(g, 'servo_bank', 'graph', 'bool', default=False),
             'intra_process': get(g, 'intra_process', 'graph', 'bool', default=True),
+            'background_nice': get(g, 'background_nice', 'graph', 'int', lo=0, hi=19,
+                                   default=0),
             'push': None,
             'gait_change': None,
             'synergy_library': [str(x) for x in get(g, 'synergy_library', 'graph', 'list',

@@ -68,6 +68,12 @@ def _die_with_parent() -> None:
         pass
 
 
+#: The processes that work ahead of the tick: the program publishers' windows reach past the
+#: next /clock, so they can wait for a core; the control chain (plant, servos, transducer
+#: block, compensator) cannot (graph key ``background_nice``).
+AHEAD_OF_THE_TICK = ('function_generator', 'load_feedforward')
+
+
 def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                   result_file: Path | None = None) -> dict:
     """Start one process per node; stop all on Ctrl-C or when one dies; return the result.
@@ -75,6 +81,10 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
     The launcher itself runs the scenario node (and the recorder, with ``bag_path``); the plant
     writes its tick count, sim and wall time to ``result_file`` when it reaches the duration.
     ``status`` in the result: 0 upright at the end, 1 fallen or a node died, 130 interrupted.
+    With ``background_nice`` n > 0 the processes of :data:`AHEAD_OF_THE_TICK` run at niceness
+    +n and the launcher, once every node has started, at +n/2 (its scenario stamps its events
+    ahead, its recorder only listens), so that on a loaded machine the control chain gets
+    the cores first.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -103,13 +113,21 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
         for n in nodes:
             ex.add_node(n)
 
+        nice = int(cfg.get('background_nice', 0))
+
         def start(mod, name, params):
             cmd = [sys.executable, '-m', f'biped_control.nodes.{mod}', '--ros-args',
                    '-r', f'__node:={name}']
             for k, v in params.items():
                 cmd += ['-p', f'{k}:={_ros_value(v)}']
+            later = nice if mod in AHEAD_OF_THE_TICK else 0
+
+            def before_exec():
+                _die_with_parent()
+                if later:
+                    os.nice(later)
             procs.append((name, subprocess.Popen(cmd, env=env, start_new_session=True,
-                                                 preexec_fn=_die_with_parent)))
+                                                 preexec_fn=before_exec)))
 
         for mod, _, name, params in plan[1:]:
             start(mod, name, params)
@@ -126,6 +144,8 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
         start(mod, name, params)
         procs.insert(0, procs.pop())
         log(f'launch_graph: {len(procs)} processes started')
+        if nice // 2:
+            os.nice(nice // 2)          # after the children: the plant must not inherit it
         t0 = last = time.monotonic()
         limit = cfg['duration'] * 50 + 60 if cfg['duration'] else math.inf
         watch = ProgressWatch(cfg.get('stall_timeout', STALL_TIMEOUT_S))
