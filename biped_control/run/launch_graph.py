@@ -75,16 +75,17 @@ AHEAD_OF_THE_TICK = ('function_generator', 'load_feedforward')
 
 
 def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
-                  result_file: Path | None = None) -> dict:
+                  result_file: Path | None = None, lower_self: bool = False) -> dict:
     """Start one process per node; stop all on Ctrl-C or when one dies; return the result.
 
     The launcher itself runs the scenario node (and the recorder, with ``bag_path``); the plant
     writes its tick count, sim and wall time to ``result_file`` when it reaches the duration.
     ``status`` in the result: 0 upright at the end, 1 fallen or a node died, 130 interrupted.
     With ``background_nice`` n > 0 the processes of :data:`AHEAD_OF_THE_TICK` run at niceness
-    +n and the launcher, once every node has started, at +n/2 (its scenario stamps its events
-    ahead, its recorder only listens), so that on a loaded machine the control chain gets
-    the cores first.
+    +n and, with ``lower_self`` (the command line's case: an unprivileged process cannot
+    raise its priority again, so a caller that goes on keeps its own), the launcher too, at
+    +n/2 once every node has started (its scenario stamps its events ahead, its recorder only
+    listens), so that on a loaded machine the control chain gets the cores first.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -144,7 +145,7 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
         start(mod, name, params)
         procs.insert(0, procs.pop())
         log(f'launch_graph: {len(procs)} processes started')
-        if nice // 2:
+        if lower_self and nice // 2:
             os.nice(nice // 2)          # after the children: the plant must not inherit it
         t0 = last = time.monotonic()
         limit = cfg['duration'] * 50 + 60 if cfg['duration'] else math.inf
@@ -417,7 +418,8 @@ def main(argv=None) -> int:
     try:
         try:
             if cfg['mode'] == 'processes':
-                res = run_processes(cfg, bag_path=bag, result_file=out / 'plant_result.json')
+                res = run_processes(cfg, bag_path=bag, result_file=out / 'plant_result.json',
+                                    lower_self=True)
             else:
                 res = run_composed(cfg, bag_path=bag)
         except KeyboardInterrupt:
