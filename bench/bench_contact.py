@@ -40,12 +40,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from biped_control.blocks.transducer import (forces_from_moments, LOAD_THRESHOLD,  # noqa: E402
-                                             measured_support)
+from biped_control.blocks.transducer import (LOAD_THRESHOLD, measured_support,  # noqa: E402
+                                             planned_pad_forces)
 from biped_control.plant import simulation  # noqa: E402
 from biped_control.plant.model import BipedModel, SIDES, TRANSDUCERS  # noqa: E402
 from biped_control.run import control_loop as cl  # noqa: E402
-from biped_control.synergy_file import CONTACT_CODES, Synergy  # noqa: E402
+from biped_control.synergy_file import Synergy  # noqa: E402
 
 
 def walk(path: str, seconds: float) -> tuple:
@@ -95,17 +95,10 @@ def walk(path: str, seconds: float) -> tuple:
 def planned(syn: Synergy) -> tuple:
     """Return (phase in the half step, pads A/outer/inner) of the program's single support.
 
-    The pad forces a plant walking the program exactly would measure: the whole weight at the
-    ZMP law's point, statically determinate on three pads (as blocks.transducer's
-    planned_validity).
+    The pad forces a plant walking the program exactly would measure
+    (blocks.transducer.planned_pad_forces), the toe pads as outer and inner.
     """
-    bm = BipedModel()
-    td = bm.params.transducers
-    weight = float(np.sum(bm.analysis.body_mass)) * float(-bm.analysis.opt.gravity[2])
-    single = np.asarray(syn.contact, int)[:, 1] == CONTACT_CODES['swing']
-    rel = (np.asarray(syn.zmp, float) - np.asarray(syn.anchor_pos, float))[single, :2]
-    abc = np.array([forces_from_moments(weight, 0.0, 0.0, float(td.d1), float(td.d2),
-                                        float(td.s), point=p) for p in rel])
+    single, abc = planned_pad_forces(syn, BipedModel())
     left = np.asarray(syn.anchor, int)[single] == 0
     P = np.stack([abc[:, 0], np.where(left, abc[:, 1], abc[:, 2]),
                   np.where(left, abc[:, 2], abc[:, 1])], axis=1)

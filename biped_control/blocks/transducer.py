@@ -190,6 +190,25 @@ def measured_support(forces: ArrayLike, contact: float = 1.0,
             'valid': single & np.all(pads >= threshold, axis=1)}
 
 
+def planned_pad_forces(syn: Synergy, bm: BipedModel) -> tuple[np.ndarray, np.ndarray]:
+    """Return (single, pads): the program's single-support samples and their pad forces.
+
+    ``single`` (n,) marks the samples with the other foot in swing; ``pads`` (m, 3) are the
+    anchor's ``(F_Az, F_Bz, F_Cz)`` at those m samples: the whole weight at the ZMP law's point
+    (relative to N), statically determinate on the three pads (:func:`forces_from_moments`
+    with zero moments about it).  Raises ValueError without single support.
+    """
+    single = np.asarray(syn.contact, dtype=int)[:, 1] == CONTACT_CODES['swing']
+    if not single.any():
+        raise ValueError('the synergy has no single support')
+    td = bm.params.transducers
+    weight = float(np.sum(bm.analysis.body_mass)) * float(-bm.analysis.opt.gravity[2])
+    rel = (np.asarray(syn.zmp, float) - np.asarray(syn.anchor_pos, float))[single, :2]
+    pads = np.array([forces_from_moments(weight, 0.0, 0.0, float(td.d1), float(td.d2),
+                                         float(td.s), point=p) for p in rel])
+    return single, pads
+
+
 def planned_validity(syn: Synergy, bm: BipedModel, threshold: float = LOAD_THRESHOLD) -> dict:
     """Return how much of the program's single support the transducer method can hold at most.
 
@@ -205,16 +224,9 @@ def planned_validity(syn: Synergy, bm: BipedModel, threshold: float = LOAD_THRES
     and the single support's share of the period (``single_support``).  A plant that walks
     the program exactly reaches the second; no plant reaches more than the first.
     """
+    single, pads = planned_pad_forces(syn, bm)
     codes = np.asarray(syn.contact, dtype=int)
-    single = codes[:, 1] == CONTACT_CODES['swing']
-    if not single.any():
-        raise ValueError('the synergy has no single support')
     flat = np.isin(codes[:, 0], (CONTACT_CODES['flat'], CONTACT_CODES['sole']))
-    td = bm.params.transducers
-    weight = float(np.sum(bm.analysis.body_mass)) * float(-bm.analysis.opt.gravity[2])
-    rel = (np.asarray(syn.zmp, float) - np.asarray(syn.anchor_pos, float))[single, :2]
-    pads = np.array([forces_from_moments(weight, 0.0, 0.0, float(td.d1), float(td.d2),
-                                         float(td.s), point=p) for p in rel])
     loaded = np.all(pads >= threshold, axis=1)
     return {'single_support': float(single.mean()),
             'single_support_flat': float(flat[single].mean()),
