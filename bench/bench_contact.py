@@ -49,20 +49,24 @@ from biped_control.synergy_file import Synergy  # noqa: E402
 
 
 def walk(path: str, seconds: float) -> tuple:
-    """Walk with the transducer path; return (record, per-step times, forces, pad heights)."""
+    """Walk with the transducer path.
+
+    Returns (synergy, the loop's record, and per physics step: times, pad forces, pad
+    heights above the ground, the ZMP the motion requires).
+    """
     import mujoco
     syn = Synergy.load(path)
     steps = []
     step = simulation.Plant.step
-    am = BipedModel().analysis              # the same bodies, no contacts, no constraints
+    bm = BipedModel()
+    am = bm.analysis                        # the same bodies, no contacts, no constraints
     ad = mujoco.MjData(am)
+    ground = mujoco.mj_name2id(bm.model, mujoco.mjtObj.mjOBJ_GEOM, 'ground')
+    pads = [bm.pad_geom[(sd, nm)] for sd in SIDES for nm in TRANSDUCERS]   # the plant's too
+    ft = np.zeros(6)
 
     def recording(self, torques, n_substeps=1):
         m = self.model
-        ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, 'ground')
-        pads = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f'{sd}_pad_{nm}')
-                for sd in SIDES for nm in TRANSDUCERS]
-        ft = np.zeros(6)
         for _ in range(int(n_substeps)):
             step(self, torques, 1)
             f = self.transducer_forces()           # brings the derived quantities up to date
