@@ -151,6 +151,25 @@ def test_synced_servo_waits_for_the_dM_of_its_tick(rclpy_context, synergy_file, 
                                                            sv.feedforward_stores, (-3.0,))
     ref.on_state(js)                                        # the same tick with that dM
     assert sv.demand == ref.demand
+    # two ticks in flight (the plant's pipeline), their dM in the other order: answered in
+    # the order of the ticks, each with its own dM
+    cmds = []
+    probe.create_subscription(JointState, 'joint_commands', cmds.append, QOS_CONTROL)
+    assert spin_until(ex, lambda: comp.get_subscription_count() >= 1
+                      and probe.count_publishers('joint_commands') >= 1)
+    demands = {}
+    for ns in (14_000_000, 16_000_000):
+        js.header.stamp.nanosec = ns
+        states.publish(js)
+        ref.dMs = (float(ns // 1_000_000),)
+        ref.on_state(js)
+        demands[ns] = ref.demand
+    for ns in (16_000_000, 14_000_000):
+        dm.header.stamp.nanosec, dm.effort = ns, [float(ns // 1_000_000)] * 8
+        comp.publish(dm)
+    assert spin_until(ex, lambda: sv.ticks == 3 and len(cmds) >= 4)   # ref's two, then its
+    assert [c.header.stamp.nanosec for c in cmds[-2:]] == [14_000_000, 16_000_000]
+    assert [c.effort[0] for c in cmds[-2:]] == [demands[14_000_000], demands[16_000_000]]
     for n in (fg, ff, sv, ref, probe):
         n.destroy_node()
 

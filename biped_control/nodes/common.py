@@ -103,25 +103,37 @@ def _same(a, b) -> bool:
 
 
 class TickJoin:
-    """Lock-step's join: the stamped inputs of each tick, and the tick that waits for them.
+    """Lock-step's join: the stamped inputs of each tick, and the ticks that wait for them.
 
     A node that answers tick k only with the inputs stamped k (the servo's dM, the transducer
-    block's pad forces, the compensator's state, IMU and feedback) files each input under its
-    stamp (:meth:`file`), parks a tick whose inputs are not all in (:meth:`wait`), and takes
-    them when they are (:meth:`take`).  A second, different value for a stamp counts in
-    ``counters[conflict_counter]`` (the first is kept); one more than STORE_HORIZON_NS ahead
-    of the node's newest tick in ``counters['dropped_future']``; every table is bounded
-    (:func:`file_by_stamp`).
+    block's pad forces, the compensator's IMU and feedback) files each input under its stamp
+    (:meth:`file`), parks every tick it is to answer (:meth:`wait`) and answers the ticks
+    :meth:`ready` returns, oldest first, taking their inputs (:meth:`take`).  Ticks are
+    answered in order: a tick whose inputs are in waits behind an older one whose inputs are
+    not, so that two ticks in flight (the plant's ``pipeline``: it publishes tick k+1 before
+    it has the commands of tick k) are answered k, then k+1, whatever order the inputs of
+    the two ticks arrive in (topics of one publisher are not ordered with each other).  At
+    most ``depth`` ticks wait; a newer one abandons the oldest (``counters['abandoned_ticks']``:
+    its inputs never came, as when a real-time plant has moved on).  A second, different
+    value for a stamp counts in ``counters[conflict_counter]`` (the first is kept); one more
+    than STORE_HORIZON_NS ahead of the node's newest tick in ``counters['dropped_future']``;
+    an input of a tick older than the newest one taken is dropped (computed, or abandoned);
+    every table is bounded (:func:`file_by_stamp`).
     """
 
-    def __init__(self, node, kinds: Sequence[str], conflict_counter: str):
+    def __init__(self, node, kinds: Sequence[str], conflict_counter: str, depth: int = 2):
         """Join the inputs ``kinds`` for ``node`` (which has a ``counters`` dict)."""
-        self.node, self.counter = node, conflict_counter
+        self.node, self.counter, self.depth = node, conflict_counter, depth
         self.tables = {k: {} for k in kinds}
-        self.waiting = {}                 # the one tick waiting for its inputs: {ns: message}
+        self.waiting = {}                 # the ticks waiting for their inputs: {ns: message}
+        self.taken_ns = None              # the newest tick whose inputs were taken
+        node.counters.setdefault('abandoned_ticks', 0)
+        node.counters.setdefault('dropped_future', 0)
 
     def file(self, kind: str, ns: int, value, newest_ns: int | None) -> bool:
         """File ``value`` of ``kind`` under tick ``ns``; return whether it is new and kept."""
+        if self.taken_ns is not None and ns < self.taken_ns:
+            return False                  # a tick already answered (or abandoned)
         table = self.tables[kind]
         if ns in table:
             if not _same(table[ns], value):
@@ -137,12 +149,25 @@ class TickJoin:
         return all(ns in self.tables[k] for k in kinds)
 
     def wait(self, ns: int, msg) -> None:
-        """Park tick ``ns`` (its message) until its inputs are in; it replaces any other."""
-        self.waiting = {ns: msg}
+        """Park tick ``ns`` (its message; a repeated tick's replaces it) until :meth:`ready`."""
+        self.waiting[ns] = msg
+        while len(self.waiting) > self.depth:
+            del self.waiting[min(self.waiting)]
+            self.node.counters['abandoned_ticks'] += 1
 
-    def waiting_for(self, ns: int):
-        """Return (and forget) the message of tick ``ns`` if it waits, else None."""
-        return self.waiting.pop(ns, None)
+    def ready(self, kinds: Sequence[str]) -> list:
+        """Return (and forget) the waiting ticks whose inputs ``kinds`` are in: [(ns, msg)].
+
+        Oldest first, up to the first tick still missing an input (it and the newer ones go
+        on waiting).
+        """
+        out = []
+        while self.waiting:
+            ns = min(self.waiting)
+            if not self.has(ns, kinds):
+                break
+            out.append((ns, self.waiting.pop(ns)))
+        return out
 
     def take(self, ns: int, kinds: Sequence[str], keep: bool = False) -> list:
         """Return the inputs ``kinds`` of tick ``ns`` and drop the older ticks.
@@ -153,6 +178,7 @@ class TickJoin:
         for table in self.tables.values():
             for k in [k for k in table if k < ns or (k == ns and not keep)]:
                 del table[k]
+        self.taken_ns = ns
         return out
 
 

@@ -122,7 +122,7 @@ class CompensatorNode(BipedNode):
         self.switch_time = None
         self.imu = None            # (gyro (3,), quaternion w x y z (4,))
         self.feedback = None       # the seven FEEDBACK_FIELDS values
-        self.join = TickJoin(self, ('state', 'imu', 'feedback'), 'conflicting_inputs')  # sync
+        self.join = TickJoin(self, ('imu', 'feedback'), 'conflicting_inputs')  # sync
         self.ticks = 0
         self.sequence = TickSequence()
         self.newest_ns = None      # the newest tick (gait commands stamped before it: late)
@@ -181,10 +181,11 @@ class CompensatorNode(BipedNode):
         if not self.p['sync']:
             return
         ns = stamp_ns(msg.header.stamp)
-        if self.newest_ns is not None and ns < self.newest_ns and kind != 'state':
-            return                                      # a tick already computed
-        if self.join.file(kind, ns, value, self.newest_ns):
-            self._try(ns)
+        if kind == 'state':
+            self.join.wait(ns, value)                   # computed once its inputs are in
+            self._drain()
+        elif self.join.file(kind, ns, value, self.newest_ns):
+            self._drain()
 
     def _needs(self) -> tuple:
         if not self.p['enabled']:
@@ -192,16 +193,18 @@ class CompensatorNode(BipedNode):
         return {'gyro': ('imu',), 'transducer': ('feedback',),
                 'auto': ('imu', 'feedback')}[self.p['mode']]
 
-    def _try(self, ns: int) -> None:
-        """Compute and publish tick ``ns`` once its state and the inputs of the mode are in."""
-        kinds = ('state',) + self._needs()
-        if not self.join.has(ns, kinds):
-            return
-        inputs = dict(zip(kinds, self.join.take(ns, kinds)))  # older ticks: done or abandoned
-        self.imu = inputs.get('imu', self.imu)
-        self.feedback = inputs.get('feedback', self.feedback)
-        q, dq, stamp = inputs['state']
-        self._publish(q, dq, stamp)
+    def _drain(self) -> None:
+        """Compute and publish the parked ticks whose inputs of the mode are in, oldest first.
+
+        In the order of the ticks (``TickJoin``: with the plant's ``pipeline`` two ticks are
+        in flight, and their IMU, feedback and state messages may arrive interleaved).
+        """
+        kinds = self._needs()
+        for ns, (q, dq, stamp) in self.join.ready(kinds):
+            inputs = dict(zip(kinds, self.join.take(ns, kinds, keep=True)))   # for a repeat
+            self.imu = inputs.get('imu', self.imu)
+            self.feedback = inputs.get('feedback', self.feedback)
+            self._publish(q, dq, stamp)
 
     def choose_path(self) -> str:
         """Return the path of this tick: 'gyro', 'transducer' or 'none' (zero dM)."""

@@ -291,9 +291,7 @@ class JointServo(BipedNode):
         if not self.join.file('dM', ns, v, self.ns_seen):
             return
         self.dMs = v
-        waiting = self.join.waiting_for(ns)
-        if waiting is not None:
-            self._answer(ns, *waiting)       # the parked tick, checked when it came
+        self._drain()                          # the parked ticks it completes, in order
 
     def _synced(self) -> bool:
         return self.p['sync_compensation'] and self.p['use_compensation']
@@ -371,22 +369,34 @@ class JointServo(BipedNode):
         self._answer(ns, stamp, phi, dphi)
 
     def _answer(self, ns: int, stamp, phi: tuple, dphi: tuple) -> None:
-        """Answer tick ``ns`` (checked and in sequence), or park it until its dM is in.
+        """Answer tick ``ns`` (checked and in sequence); synced, once its dM is in.
 
         ``phi``, ``dphi``: the angles and rates of the drives (``joints``), in their order.
+        Synced (``sync_compensation``), the tick is parked and answered, in the order of the
+        ticks, when its dM has arrived (``TickJoin``: a plant with ``pipeline`` has two ticks
+        in flight).
         """
         self.ns_seen = ns
+        if self._synced():
+            self.join.wait(ns, (stamp, phi, dphi))
+            self._drain()
+            return
+        self._command(ns, stamp, phi, dphi,
+                      self.dMs if self.p['use_compensation'] else (0.0,) * len(self.joints))
+
+    def _drain(self) -> None:
+        """Answer the parked ticks whose dM is in, oldest first."""
+        for ns, (stamp, phi, dphi) in self.join.ready(('dM',)):
+            dM, = self.join.take(ns, ('dM',), keep=True)   # kept for a repeated tick
+            self._command(ns, stamp, phi, dphi, dM)
+
+    def _command(self, ns: int, stamp, phi: tuple, dphi: tuple, dM: tuple) -> None:
+        """Compute and publish the valve demands of tick ``ns`` with the moments ``dM``."""
         t = ns / 1e9
         programs = [self.program_stores[j].covering(t) for j in self.joints]
         if None in programs:
             self.counters['program_missing'] += 1
             return
-        dM = self.dMs if self.p['use_compensation'] else (0.0,) * len(self.joints)
-        if self._synced():
-            if not self.join.has(ns, ('dM',)):
-                self.join.wait(ns, (stamp, phi, dphi))   # answered when its dM arrives
-                return
-            dM, = self.join.take(ns, ('dM',))
         u = [w.value(t) for w in programs]
         if self.p['use_feedforward']:
             ffs = [self.feedforward_stores[j].covering(t) for j in self.joints]

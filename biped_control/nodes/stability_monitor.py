@@ -136,7 +136,7 @@ class StabilityMonitor(BipedNode):
         self.switch_time = None
         self.imu = None            # (gyro (3,), quaternion w x y z (4,))
         self.forces = None         # the six pad forces
-        self.join = TickJoin(self, ('state', 'imu', 'forces'), 'conflicting_inputs')  # sync
+        self.join = TickJoin(self, ('imu', 'forces'), 'conflicting_inputs')  # sync
         self.ticks = 0
         self.sequence = TickSequence()
         self.newest_ns = None      # the newest tick (gait commands stamped before it: late)
@@ -200,13 +200,13 @@ class StabilityMonitor(BipedNode):
         if not self.p['sync']:
             return
         ns = stamp_ns(msg.header.stamp)
-        if self.newest_ns is not None and ns < self.newest_ns and kind != 'state':
-            return                                      # a tick already computed
-        if not self.join.file(kind, ns, value, self.newest_ns):
+        if kind == 'state':
+            self.join.wait(ns, value)
+        elif not self.join.file(kind, ns, value, self.newest_ns):
             return
-        kinds = ('state', 'imu', 'forces')
-        if self.join.has(ns, kinds):
-            (q, dq, stamp), imu, forces = self.join.take(ns, kinds)
+        kinds = ('imu', 'forces')
+        for ns, (q, dq, stamp) in self.join.ready(kinds):   # in the order of the ticks
+            imu, forces = self.join.take(ns, kinds)
             self._publish(q, dq, imu, forces, stamp)
 
     # ------------------------------------------------------------------ the margin

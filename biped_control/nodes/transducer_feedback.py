@@ -121,14 +121,10 @@ class TransducerFeedback(BipedNode):
         if not self.p['sync']:
             self.forces = f
             return
-        if self.newest_ns is not None and ns < self.newest_ns:
-            return                                  # a tick already computed
         if not self.join.file('forces', ns, f, self.newest_ns):
-            return
+            return                                  # a tick already computed, or a repeat
         self.forces = f
-        waiting = self.join.waiting_for(ns)
-        if waiting is not None:
-            self._answer(*waiting)
+        self._drain()
 
     def compute(self, t: float, forces: np.ndarray) -> tuple[str, list]:
         """Return (anchor, the seven FEEDBACK_FIELDS values) at clock time ``t``."""
@@ -149,13 +145,25 @@ class TransducerFeedback(BipedNode):
         self._answer(ns, stamp_seconds(msg.header.stamp))
 
     def _answer(self, ns: int, t: float) -> None:
-        """Compute and publish tick ``ns`` (clock time ``t``), or park it for its forces."""
-        forces = self.forces
+        """Compute and publish tick ``ns`` (clock time ``t``); synced, once its forces are in.
+
+        Synced, the tick is parked and computed, in the order of the ticks, when its forces
+        have arrived (``TickJoin``: with the plant's ``pipeline`` two ticks are in flight).
+        """
         if self.p['sync']:
-            if not self.join.has(ns, ('forces',)):
-                self.join.wait(ns, (ns, t))       # computed when its forces arrive
-                return
-            forces, = self.join.take(ns, ('forces',), keep=True)
+            self.join.wait(ns, t)
+            self._drain()
+            return
+        self._compute_tick(ns, t, self.forces)
+
+    def _drain(self) -> None:
+        """Compute the parked ticks whose forces are in, oldest first."""
+        for ns, t in self.join.ready(('forces',)):
+            forces, = self.join.take(ns, ('forces',), keep=True)   # for a repeated tick
+            self._compute_tick(ns, t, forces)
+
+    def _compute_tick(self, ns: int, t: float, forces) -> None:
+        """Compute and publish the feedback of tick ``ns`` (clock time ``t``)."""
         if forces is None:
             self.counters['forces_missing'] += 1
             return
