@@ -19,6 +19,14 @@ graph:
                             # the sensors this much late; the drives' tachometer loops act
                             # on the rate of the instant (it walks with 0.005: docs/benchmarks.md,
                             # "The delay margin")
+  command_hold: first_order # realtime: a tick stepped before its command arrived holds the
+                            # newest demand with the rate the servo sent (zero_order: at its
+                            # value; docs/bench/realtime.md)
+  pipeline: false           # true (needs sensor_delay >= control_period): the plant publishes
+                            # tick k+1's readings as soon as it reached tick k, so the graph
+                            # computes while the plant steps; lock-step runs are those without
+                            # it; in realtime a command has two periods to arrive, not one
+                            # (docs/bench/realtime.md)
   load_estimate: 0.0        # s: the time constant of the load estimate that scales K_j's loads
                             # by the transducers' total over the planned ground force (0: off;
                             # 0.3 carries plant_mass_scale 0.9-1.1: docs/benchmarks.md)

@@ -181,6 +181,40 @@ def test_sensor_delay_in_the_graph(level_file, tmp_path):
         check_graph(_cfg(level_file, tmp_path, sensor_delay=0.0015))
 
 
+def test_the_pipelined_graph_is_the_delayed_graph(level_file, tmp_path):
+    """graph.pipeline: the same run as without, over DDS, and as the reference loop's.
+
+    With sensor_delay one control period, the plant publishes tick k+1 before tick k's
+    commands are in, so the transducer block, the compensator and the servos have two ticks
+    in flight, their inputs arriving interleaved over DDS (``intra_process: false``): they
+    answer in the order of the ticks (nodes.common.TickJoin).  The joint states and pad
+    forces are those of the graph without pipeline bit for bit, the torques one tick older;
+    the reference loop with the same delay gives the same states (it records the state of
+    the tick, the graph the reading one tick old).
+    """
+    from biped_control.nodes.programs import PROGRAM_PARAMS
+    from biped_control.run import control_loop
+    runs = {}
+    for pipe in (False, True):
+        cfg = _cfg(level_file, tmp_path, duration=0.5, sensor_delay=0.002, pipeline=pipe,
+                   intra_process=False)
+        res, runs[pipe] = _run(cfg, tmp_path / f'bag_{pipe}')
+        assert res['status'] == 0 and res['pipeline'] is pipe and not res['fallen']
+    a, b = runs[False], runs[True]
+    n = len(a['t'])
+    assert n == 251 and len(b['t']) >= n
+    for key in ('q', 'forces'):
+        np.testing.assert_array_equal(a[key], b[key][:n])
+    np.testing.assert_array_equal(a['tau'][:-1], b['tau'][1:n])
+    p = {s.name: s.default for s in PROGRAM_PARAMS}
+    ref = control_loop.run(Synergy.load(level_file), 0.5, control_dt=cfg['control_period'],
+                           compensation=cfg['compensation'], bandwidth_hz=cfg['bandwidth_hz'],
+                           program_knots=p['window'] / (p['points'] - 1), sensor_delay=0.002,
+                           frontal_bandwidth_hz=cfg['frontal_bandwidth_hz'])
+    np.testing.assert_array_equal(b['q'][1:n], ref['q'][:n - 1])
+    assert cfg['compensation'] != 'none' and np.abs(ref['dM']).max() > 0.1   # feedback on
+
+
 def test_the_graph_reproduces_the_reference_loop_tick_for_tick(level_file, tmp_path):
     """Composed lock-step graph against run.control_loop.run, the same Fig. 18 in one process.
 

@@ -14,6 +14,7 @@
 
 """plant_simulator in a real rclpy graph: lock-step ticks, bad input, determinism, exit codes."""
 
+import math
 import os
 import subprocess
 import sys
@@ -205,14 +206,14 @@ def test_a_push_stamped_ahead_waits_for_its_tick(rclpy_context, synergy_file, sp
     probe.destroy_node()
 
 
-def _run(ctx, synergy_file, spin_until, n):
+def _run(ctx, synergy_file, spin_until, n, **params):
     syn = Synergy.load(synergy_file)
     loads = np.asarray(syn.loads[0], dtype=float)
 
     def torques(ns):
         k = ns // PERIOD_NS
         return loads + 2.0 * np.sin(0.1 * k + np.arange(8))
-    plant, probe, ex = _graph(ctx, synergy_file, torques)
+    plant, probe, ex = _graph(ctx, synergy_file, torques, **params)
     assert spin_until(ex, lambda: len({_ns(m.header.stamp) for m in probe.states}) >= n)
     by_stamp = {}
     for m in probe.states:
@@ -229,6 +230,78 @@ def test_same_commands_give_the_same_states(rclpy_context, synergy_file, spin_un
     b = _run(rclpy_context, synergy_file, spin_until, 100)
     assert a == b
     assert a[0][0] != a[-1][0]                  # it did move
+
+
+def test_the_pipeline_publishes_a_tick_ahead_and_runs_as_without(rclpy_context, synergy_file,
+                                                                 spin_until):
+    """pipeline: tick k+1 goes out at tick k, before tick k's commands; the same run.
+
+    With sensor_delay = control_period the readings of tick k+1 are the state of tick k, so
+    the plant publishes ticks 0 and 1 before any command, and tick k+1 as soon as it has
+    stepped to tick k.  Fed the same commands, its joint states (positions and rates) are
+    those of the plant without pipeline at the same delay, tick for tick; the effort (the
+    drives' torques at the newest step) is one tick older.  Without delay it is refused.
+    """
+    a = _run(rclpy_context, synergy_file, spin_until, 60, sensor_delay=0.002)
+    b = _run(rclpy_context, synergy_file, spin_until, 60, sensor_delay=0.002, pipeline=True)
+    assert [x[:2] for x in a] == [x[:2] for x in b]
+    assert [x[2] for x in a[:-1]] == [x[2] for x in b[1:]]
+    assert a[5][0] != a[50][0]                  # it did move
+    plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: np.zeros(8),
+                              sensor_delay=0.002, pipeline=True)
+    probe.answer = 0                            # nobody answers: two ticks in flight
+    assert spin_until(ex, lambda: {0, PERIOD_NS} <= {_ns(m.header.stamp)
+                                                     for m in probe.states})
+    assert plant.tick == 0
+    plant.destroy_node()
+    probe.destroy_node()
+    with pytest.raises(ValueError, match='pipeline needs sensor_delay'):
+        PlantSimulator(context=rclpy_context, parameter_overrides=[
+            Parameter('synergy_file', value=str(synergy_file)),
+            Parameter('pipeline', value=True), Parameter('sensor_delay', value=0.001)])
+
+
+def _commands(stamp_ns, efforts, rates=None):
+    m = JointState(name=list(COORDS), effort=[float(v) for v in efforts])
+    if rates is not None:
+        m.velocity = [float(v) for v in rates]
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    return m
+
+
+@pytest.mark.parametrize('hold', ['first_order', 'zero_order'])
+def test_realtime_holds_a_late_demand(rclpy_context, synergy_file, hold):
+    """Realtime: a tick stepped before its command holds the newest one (command_hold).
+
+    first_order: the demand plus its rate (the servo's joint_commands velocity) times its
+    age, up to 0.02 s; zero_order: the demand as it was.  A command for a tick not stepped
+    yet waits for it.  Rates of the wrong length or not finite are rejected.
+    """
+    P = 4_000_000
+    plant, probe, ex = _graph(rclpy_context, synergy_file, lambda ns: np.zeros(8),
+                              mode='realtime', control_period=0.004, duration=1.0,
+                              command_hold=hold)
+    v, r = np.linspace(-50.0, 50.0, 8), np.linspace(100.0, -100.0, 8)
+    plant.on_command(_commands(0, v, r))
+    plant.tick = 2                              # tick 0's command is two ticks old
+    first = hold == 'first_order'
+    np.testing.assert_allclose(plant._held(), v + r * 0.008 if first else v, rtol=1e-12)
+    plant.tick = 10                             # 40 ms old: extrapolated for 20 ms only
+    np.testing.assert_allclose(plant._held(), v + r * 0.02 if first else v, rtol=1e-12)
+    plant.on_command(_commands(11 * P, v + 1.0, r))    # ahead of the tick: parked
+    plant._due_commands()
+    assert list(plant.newest_ns) == [0] * 8
+    plant.tick = 11
+    plant._due_commands()                       # now due: the newest, on time
+    assert list(plant.newest_ns) == [11 * P] * 8
+    np.testing.assert_array_equal(plant._held(), v + 1.0)
+    n = plant.counters['rejected_messages']
+    plant.on_command(_commands(12 * P, v, r[:3]))
+    plant.on_command(_commands(12 * P, v, [math.nan] + list(r[1:])))
+    assert plant.counters['rejected_messages'] == n + 2
+    assert list(plant.newest_ns) == [11 * P] * 8
+    plant.destroy_node()
+    probe.destroy_node()
 
 
 def test_realtime_steps_on_its_own_until_duration(rclpy_context, synergy_file, spin_until):

@@ -104,6 +104,8 @@ def test_servo_demand_matches_the_core_and_bad_input_is_counted(rclpy_context, s
     K, _ = equivalent_input(F, dF, np.zeros(8), syn.evaluate(1.01, 1), bank)
     expect = bank.kp[k] * (u + K[k] - phi)        # the valve demand: the drive has the rate loop
     assert cmds[0].effort[0] == pytest.approx(expect, rel=1e-6, abs=1e-6)
+    dt = sv.p['control_period']
+    assert dt == 0.002
     # bad input: NaN and a wrong length are rejected and counted, the node keeps running
     bad = JointState(name=list(COORDS), position=[float('nan')] * 8, velocity=[0.0] * 8)
     bad.header.stamp = js.header.stamp
@@ -112,9 +114,15 @@ def test_servo_demand_matches_the_core_and_bad_input_is_counted(rclpy_context, s
     states.publish(short)
     assert spin_until(ex, lambda: sv.counters['rejected_messages'] >= 2)
     assert len(cmds) == 1
-    js.header.stamp.nanosec = 12_000_000
+    js.header.stamp.nanosec = 12_000_000          # the next tick, the state moved on at dphi
+    js.position = [phi + dphi * dt] * 8
     states.publish(js)
     assert spin_until(ex, lambda: len(cmds) == 2)
+    # the rate sent with a demand (what a real-time plant holds a late one with) is the step
+    # to the next tick's demand on that reading
+    rate = cmds[0].velocity[0]
+    assert abs(rate) > 100.0
+    assert cmds[1].effort[0] - cmds[0].effort[0] == pytest.approx(rate * dt, rel=1e-9)
     for n in (fg, ff, sv, probe):
         n.destroy_node()
 

@@ -223,6 +223,31 @@ def valve_demand(kp, u, phi, dM=0.0, limit=math.inf):
     return np.clip(np.asarray(kp, float) * (np.asarray(u, float) - phi) + dM, -lim, lim)
 
 
+def demand_rate(kp: float, u: float, u_next: float, dt: float, phi_rate: float) -> float:
+    """Return the rate [N m/s] of the valve demand ``kp (u - phi) + dM`` over the next tick.
+
+    ``u``, ``u_next``: the command ``phi_j + K_j`` [rad] at the tick and ``dt`` later;
+    ``phi_rate`` the joint's measured rate [rad/s].  The demand of the next tick, on the
+    reading extrapolated with its rate (``phi + dt phi_rate``) and the same ``dM``, less this
+    tick's, over ``dt``: ``kp ((u_next - u) / dt - phi_rate)``.  A servo sends it with its
+    demand (the ``velocity`` of its joint_commands) so that a plant which must step a tick
+    before that tick's demand has arrived (real time) holds the demand to first order
+    (:func:`held_demand`) instead of at its old value: the old value misses the program's and
+    the feedforward's motion over the delay (measured in docs/bench/realtime.md).
+    """
+    return kp * ((u_next - u) / dt - phi_rate)
+
+
+def held_demand(demand: float, rate: float, age: float, horizon: float,
+                limit: float = math.inf) -> float:
+    """Return a demand ``age`` seconds old held to first order: ``demand + rate age``.
+
+    The extrapolation stops at ``horizon`` seconds (beyond, the demand of ``horizon`` is
+    held); the result is saturated at ``+-limit`` as :func:`valve_demand`'s.
+    """
+    return min(max(demand + rate * min(max(age, 0.0), horizon), -limit), limit)
+
+
 def stance_command(gain: float, error, load_share) -> np.ndarray:
     """Return the command offset [rad] that raises a drive's feedback gain in stance.
 

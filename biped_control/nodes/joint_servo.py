@@ -38,7 +38,9 @@ tick) are rejected, counted and logged; the servo keeps its last good data.
 Topics: subscribes ``joint_states`` (sensor_msgs/JointState), ``program/<joint>`` (for each
 drive) and ``feedforward`` (trajectory_msgs/JointTrajectory), ``compensation``
 (sensor_msgs/JointState, effort = dM per drive); publishes ``joint_commands``
-(sensor_msgs/JointState, name = the drives, effort = their valve demands, N m).
+(sensor_msgs/JointState, name = the drives, effort = their valve demands, N m; velocity =
+the demands' rates over the next tick, N m/s, blocks.servo.demand_rate: what a real-time
+plant holds a demand with when the next has not arrived in time).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..plant.model import COORDS
 from ..blocks.program import ProgramWindow
-from ..blocks.servo import valve_demand
+from ..blocks.servo import demand_rate, valve_demand
 from ..params import load_limits
 from .common import (BipedNode, bounded, load_synergy, ParameterSpec,
                      POSITION_LIMIT, QOS_CONTROL, QOS_PROGRAM, RATE_LIMIT, run_node,
@@ -397,16 +399,21 @@ class JointServo(BipedNode):
         if None in programs:
             self.counters['program_missing'] += 1
             return
+        dt = self.p['control_period']
         u = [w.value(t) for w in programs]
+        u_next = [w.value(t + dt) for w in programs]
         if self.p['use_feedforward']:
             ffs = [self.feedforward_stores[j].covering(t) for j in self.joints]
             if None in ffs:
                 self.counters['feedforward_missing'] += 1   # no answer: a lock-step plant
                 return                                      # repeats the tick
             u = [a + w.value(t) for a, w in zip(u, ffs)]
+            u_next = [a + w.value(t + dt) for a, w in zip(u_next, ffs)]
         taus = [valve_demand(kp, uj, pj, dj, self.limit)
                 for kp, uj, pj, dj in zip(self.kps, u, phi, dM)]
-        if not all(math.isfinite(x) for x in taus):
+        rates = [demand_rate(kp, uj, un, dt, vj)
+                 for kp, uj, un, vj in zip(self.kps, u, u_next, dphi)]
+        if not all(math.isfinite(x) for x in taus + rates):
             return self.reject('joint_states: the valve demand computed is not finite')
         self.demands = taus
         self.demand = taus[0]
@@ -414,6 +421,7 @@ class JointServo(BipedNode):
         self.ticks += 1
         out = self._out
         out.effort = array('d', taus)
+        out.velocity = array('d', rates)       # for a plant that must hold it (real time)
         out.header.stamp = stamp
         self.last = out
         self.cmd.publish(out)

@@ -33,7 +33,9 @@ Modes
     sequence gives the same states (MuJoCo's step is deterministic; nothing depends on wall
     time).
     realtime: a wall-clock timer at ``control_period`` steps the plant with the newest command
-    of each drive, without waiting.  It starts when every drive has answered tick 0
+    of each drive, without waiting; a drive whose command of the tick has not arrived holds
+    the newest to first order, with the rate its servo sent (``command_hold``;
+    blocks.servo.held_demand).  It starts when every drive has answered tick 0
     (``realtime_start: commands``, the default; tick 0 is re-published every 0.2 s until
     then), as a machine's servos are on before it is released from its stand; with
     ``realtime_start: matched`` at once, a drive commanding zero torque until its first
@@ -42,6 +44,17 @@ Modes
     executor was busy) it steps every tick that was due, on the commands it has, and
     publishes the state of the newest (the ticks stepped without being published are counted
     as ``overrun_ticks``).
+    pipeline (with ``sensor_delay`` >= ``control_period``): the readings the servos see for
+    tick k+1 are those of ``sensor_delay`` before t_{k+1}, which the plant already has at
+    tick k; so it publishes tick k+1 as soon as it has stepped to tick k, before it waits
+    for (lock-step) or steps with (realtime) the commands of tick k.  The graph computes tick
+    k+1 while the plant waits for and steps tick k, as a sampled-data controller computes
+    during the sample period the command it applies at the next sampling instant.  In
+    lock-step the commands, and so the run, are those without ``pipeline`` at the same
+    ``sensor_delay`` (the nodes answer two ticks in flight in their order:
+    nodes.common.TickJoin); in realtime a command is on time when it arrives within two
+    control periods of the reading it answers, instead of one; commands for a tick not yet
+    stepped wait for it.
 
 Per tick it publishes, in this order: ``/clock`` (rosgraph_msgs/Clock, every
 ``clock_every`` ticks), ``imu`` (sensor_msgs/Imu, frame ``imu``: trunk orientation, gyro,
@@ -92,11 +105,12 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 
+from ..blocks.servo import held_demand
 from ..plant.model import BipedModel, COORDS
 from ..plant.simulation import Plant, TRANSDUCER_ORDER
 from ..params import load_limits
-from .common import (BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, run_node,
-                     stamp_msg, STORE_HORIZON_NS, valid_stamp_ns)
+from .common import (BipedNode, bounded, load_synergy, ParameterSpec, QOS_CONTROL, run_node,
+                     stamp_msg, STORE_HORIZON_NS, valid_stamp_ns, VALUE_LIMIT)
 from .programs import SERVO_PARAMS, servo_bank
 
 PARAMS = (
@@ -137,6 +151,16 @@ PARAMS = (
                   'joint_states, foot_forces and imu lag the plant: what the servos and the '
                   'feedback blocks see is that old (deterministic in lock-step)',
                   lo=0.0, hi=0.1, read_only=True),
+    ParameterSpec('command_hold', 'first_order', 'realtime: a tick stepped before its command '
+                  'arrived holds the newest demand to first order, with the rate the servo '
+                  'sent (joint_commands velocity), for up to 0.02 s (first_order), or at its '
+                  'value (zero_order)', read_only=True, choices=('first_order', 'zero_order')),
+    ParameterSpec('pipeline', False, 'publish the readings of tick k+1 as soon as the plant '
+                  'has stepped to tick k (they are sensor_delay old, which must be at least '
+                  'control_period), so that the graph computes tick k+1 while the plant waits '
+                  'for and steps tick k: the same commands as without in lock-step; in '
+                  'realtime the graph has two control periods to answer instead of one',
+                  read_only=True),
     ParameterSpec('command_publishers', 0, 'the publishers joint_commands must have (one per '
                   'servo); more stop the run, named (0: not checked)', lo=0, hi=1000,
                   read_only=True),
@@ -151,6 +175,12 @@ UNSTABLE_STATUS = 4
 INTERFERENCE_STATUS = 5
 #: Pushes held for a later stamp, at most.
 MAX_PENDING_PUSHES = 100
+
+#: Realtime: how far (s) a late demand is extrapolated with its rate, at most (command_hold).
+HOLD_HORIZON_S = 0.02
+
+#: Realtime: commands held for a tick not stepped yet (pipeline: the next tick's), at most.
+MAX_AHEAD = 4 * len(COORDS)
 
 #: Wall time (s) between re-publications of tick 0 while lockstep waits for its first commands.
 KICK_PERIOD = 0.2
@@ -183,12 +213,20 @@ class PlantSimulator(BipedNode):
         if abs(d_ratio - self.n_delay) > 1e-6:
             raise ValueError(f"parameter sensor_delay = {self.p['sensor_delay']} s must be an "
                              f'integer multiple of the model timestep {ts} s')
+        self.lead = 1 if self.p['pipeline'] else 0   # ticks published ahead of the world
+        if self.n_delay < self.lead * self.n_sub:
+            raise ValueError(f"parameter pipeline needs sensor_delay >= control_period "
+                             f"({period:g} s), got {self.p['sensor_delay']:g} s: the readings "
+                             'of tick k+1 must exist at tick k')
         self.reset_info = info = self.plant.reset_from_synergy(self.synergy, t=0.0)
         self.index = {n: k for k, n in enumerate(COORDS)}
         self.tick = 0
         self.applied = np.asarray(info['loads'], dtype=float).copy()   # effort of tick 0
         self.pending: dict[str, float] = {}        # lockstep: commands of the current tick
+        self.pending_next: dict[str, float] = {}   # lockstep, pipeline: of the next tick
+        self.ahead = []          # realtime: (stamp ns, drive, torque) for a tick not yet due
         self.newest = np.zeros(len(COORDS))         # realtime: newest torque per drive
+        self.newest_rate = np.zeros(len(COORDS))    # realtime: its rate (N m/s)
         self.latencies = []     # s, per tick: joint_states published -> the 8th command in
         self.newest_ns = np.full(len(COORDS), -1, dtype=np.int64)
         self.started = False                        # a full command set has arrived
@@ -199,7 +237,7 @@ class PlantSimulator(BipedNode):
         self.answered: dict[str, float] = {}        # lockstep: the commands of the last step
         self.counters.update(stale_commands=0, pushes=0, stalls=0, duplicate_commands=0,
                              conflicting_commands=0, dropped_pushes=0, early_commands=0,
-                             overrun_ticks=0)
+                             overrun_ticks=0, late_command_ticks=0)
         self._rt_t0 = None         # realtime: perf_counter of tick 0 (the world's time origin)
         self._kick_tick = -1
         self._first_done = False
@@ -262,24 +300,44 @@ class PlantSimulator(BipedNode):
         self._m_pose.header.frame_id = 'world'
         self._m_state = JointState(name=list(COORDS))
 
-    def publish_tick(self, force_clock: bool = False) -> None:
-        """Publish the current tick's state: /clock, imu, base_pose, foot_forces, joint_states.
+    def publish_tick(self, force_clock: bool = False, in_flight: bool = False) -> None:
+        """Publish the newest tick: /clock, imu, base_pose, foot_forces, joint_states.
+
+        The newest tick is the world's (``tick``), or the next one with ``pipeline``.  With
+        ``in_flight`` every tick whose commands are still to come goes out again (the world's
+        and, with ``pipeline``, the next), oldest first: the start, and a tick re-published
+        for late joiners.
+        """
+        first = self.tick if in_flight else self.tick + self.lead
+        for k in range(first, self.tick + self.lead + 1):
+            self._publish_sensors(k, force_clock)
+
+    def _delayed(self, k: int):
+        """Return the reading published for tick ``k`` (sensor_delay before t_k), or None."""
+        if not self.n_delay:
+            return None
+        back = self.n_delay - (k - self.tick) * self.n_sub    # physics steps before now
+        return self.past[max(0, len(self.past) - 1 - back)]    # the oldest: the initial state
+
+    def _publish_sensors(self, k: int, force_clock: bool) -> None:
+        """Publish tick ``k``'s messages, stamped t_k.
 
         With ``sensor_delay`` the sensors (imu, foot_forces, joint_states) are the readings of
-        that much earlier, stamped with the current tick; base_pose (the recorder's ground
-        truth) is current.
+        that much before t_k; base_pose (the recorder's ground truth) is the world's now,
+        stamped with its time (t_k without ``pipeline``; one tick before it with).  The effort
+        of joint_states: the drives' torques at the end of the newest step.
         """
-        stamp = self._stamp()
-        if self.p['publish_clock'] and (force_clock or self.tick % self.p['clock_every'] == 0):
+        stamp = stamp_msg(k * self.period_ns)
+        if self.p['publish_clock'] and (force_clock or k % self.p['clock_every'] == 0):
             self._m_clock.clock = stamp
             self.pub_clock.publish(self._m_clock)
         pl = self.plant
-        delayed = self.past[0] if self.n_delay else None
+        delayed = self._delayed(k)
         # the sensors nobody listens to (no compensator, no recorder) cost nothing
         if self.pub_imu.get_subscription_count():
             self._publish_imu(stamp, *(delayed[3:] if delayed else pl.imu()))
-        if self.pub_pose.get_subscription_count():
-            self._publish_pose(stamp)
+        if self.pub_pose.get_subscription_count() and k == self.tick + self.lead:
+            self._publish_pose(self._stamp())
         if self.pub_forces.get_subscription_count():
             self._m_forces.header.stamp = stamp
             forces = delayed[2] if delayed else pl.transducer_forces()
@@ -292,7 +350,7 @@ class PlantSimulator(BipedNode):
         js.velocity = array('d', dq.tolist())
         js.effort = array('d', self.applied.tolist())
         self.pub_state.publish(js)
-        self._sent = (self.tick * self.period_ns, time.perf_counter(), set())
+        self._sent = (k * self.period_ns, time.perf_counter(), set())
 
     def _publish_imu(self, stamp, gyro, acc, quat) -> None:
         imu = self._m_imu
@@ -402,7 +460,7 @@ class PlantSimulator(BipedNode):
             return                          # a node still joining would miss the first ticks
         self._first.cancel()
         self._first_done = True
-        self.publish_tick()
+        self.publish_tick(in_flight=True)
         if self.p['mode'] == 'realtime':
             if self.p['realtime_start'] == 'matched':
                 self._start_realtime()
@@ -418,7 +476,7 @@ class PlantSimulator(BipedNode):
     def _on_hold(self) -> None:
         """Realtime, before every drive answered tick 0: publish tick 0 again (late joiners)."""
         if self._rt_t0 is None and not self.finished:
-            self.publish_tick(force_clock=True)
+            self.publish_tick(force_clock=True, in_flight=True)
 
     def _on_kick(self) -> None:
         """Re-publish the current tick (and /clock) when lock-step has not advanced for a while.
@@ -438,7 +496,7 @@ class PlantSimulator(BipedNode):
                 self.get_logger().warning(
                     f'tick {self.tick} (t = {self.sim_time:.3f} s): no command from {missing} '
                     f'for {KICK_PERIOD:g} s; re-publishing the tick', throttle_duration_sec=5.0)
-            self.publish_tick(force_clock=True)
+            self.publish_tick(force_clock=True, in_flight=True)
         self._kick_tick = self.tick
 
     def stepping_wall_s(self) -> float | None:
@@ -459,6 +517,8 @@ class PlantSimulator(BipedNode):
                 'stale_commands': self.counters['stale_commands'],
                 'conflicting_commands': self.counters['conflicting_commands'],
                 'overrun_ticks': self.counters['overrun_ticks'],
+                'late_command_ticks': self.counters['late_command_ticks'],
+                'pipeline': bool(self.lead),
                 'unstable': self.unstable, 'interference': self.interference}
 
     def latency_percentiles(self) -> dict:
@@ -477,15 +537,19 @@ class PlantSimulator(BipedNode):
             return                               # the timer came early: the world is ahead
         first = self.tick
         for _ in range(n):
-            if not self.advance(self.newest):
+            self._due_commands()
+            if int(self.newest_ns.min()) < self.tick * self.period_ns:
+                self.counters['late_command_ticks'] += 1    # some drive's is of an older tick
+            if not self.advance(self._held()):
                 break
         stepped = self.tick - first
         if stepped == 0 or self.unstable:
             return
-        # the newest of the ticks stepped goes out, also when the run ended among them
+        # the newest of the ticks stepped goes out, also when the run ended among them; with
+        # pipeline after an overrun the world's tick too, whose readings went out with none
         self.counters['overrun_ticks'] += stepped - 1
         ce = self.p['clock_every']           # a /clock due on a skipped tick goes out now
-        self.publish_tick(force_clock=self.tick // ce != first // ce)
+        self.publish_tick(force_clock=self.tick // ce != first // ce, in_flight=stepped > 1)
 
     # ------------------------------------------------------------------ input
     def on_command(self, msg: JointState) -> None:
@@ -507,6 +571,12 @@ class PlantSimulator(BipedNode):
         if len(msg.effort) != len(names):
             return self.reject(f'joint_commands: {len(names)} names but {len(msg.effort)} '
                                'efforts')
+        rates = msg.velocity
+        if len(rates) not in (0, len(names)):
+            return self.reject(f'joint_commands: {len(names)} names but {len(rates)} '
+                               'velocities (the demands\' rates)')
+        if not bounded(rates, VALUE_LIMIT):
+            return self.reject('joint_commands: NaN, inf or implausible demand rates')
         lim = self.limits.max_torque
         if not all(-lim <= v <= lim for v in msg.effort):
             return self.reject(f'joint_commands: NaN, inf or a torque beyond {lim:g} N m')
@@ -524,12 +594,18 @@ class PlantSimulator(BipedNode):
                 # a future stamp would make every later command of the drive look stale
                 self.counters['early_commands'] += 1
                 return
-            for n, v in zip(names, msg.effort):
+            due = ns <= self.tick * self.period_ns      # else for a tick not stepped yet
+            for i, (n, v) in enumerate(zip(names, msg.effort)):
                 k = self.index[n]
+                r = float(rates[i]) if len(rates) else 0.0
                 if ns < self.newest_ns[k]:
                     self.counters['stale_commands'] += 1
-                    continue
-                self.newest[k], self.newest_ns[k] = float(v), ns
+                elif due:
+                    self.newest[k], self.newest_rate[k], self.newest_ns[k] = float(v), r, ns
+                elif len(self.ahead) < MAX_AHEAD:
+                    self.ahead.append((ns, k, float(v), r))
+                else:
+                    self.counters['early_commands'] += 1
             if self._rt_t0 is None and self._first_done and bool(np.all(self.newest_ns >= 0)):
                 self.started = True              # every drive answered tick 0: release it
                 self._start_realtime()
@@ -538,18 +614,51 @@ class PlantSimulator(BipedNode):
         if ns == now - self.period_ns and self.tick > 0:
             self._compare(names, msg.effort, self.answered)   # the tick just stepped
             return
-        if ns != now:
+        if self.lead and ns == now + self.period_ns:     # pipeline: the next tick's
+            have = self.pending_next
+        elif ns == now:
+            have = self.pending
+        else:
             self.counters['stale_commands'] += 1
             return
-        fresh = self._compare(names, msg.effort, self.pending)
-        for n, v in fresh:
-            self.pending[n] = v
-        if len(self.pending) == len(COORDS) and not self.finished:
+        for n, v in self._compare(names, msg.effort, have):
+            have[n] = v
+        while len(self.pending) == len(COORDS) and not self.finished:
             tq = np.array([self.pending[n] for n in COORDS])
-            self.answered, self.pending = self.pending, {}
+            self.answered, self.pending, self.pending_next = self.pending, self.pending_next, {}
             self.started = True
-            if self.advance(tq):
-                self.publish_tick()
+            if not self.advance(tq):
+                break
+            self.publish_tick()
+
+    def _due_commands(self) -> None:
+        """Realtime: make the commands parked for the tick about to be stepped the newest."""
+        if not self.ahead:
+            return
+        now = self.tick * self.period_ns
+        keep = []
+        for ns, k, v, r in sorted(self.ahead):
+            if ns > now:
+                keep.append((ns, k, v, r))
+            elif ns >= self.newest_ns[k]:
+                self.newest[k], self.newest_rate[k], self.newest_ns[k] = v, r, ns
+        self.ahead = keep
+
+    def _held(self) -> np.ndarray:
+        """Realtime: the demands for the tick about to be stepped from the newest commands.
+
+        A drive whose newest command is of an older tick (it came late) holds it to first
+        order (``command_hold``, blocks.servo.held_demand); one that has not commanded yet
+        (``realtime_start: matched``) commands zero.
+        """
+        now = self.tick * self.period_ns
+        if self.p['command_hold'] == 'zero_order' or int(self.newest_ns.min()) >= now:
+            return self.newest
+        lim = self.limits.max_torque
+        return np.array([held_demand(v, r, (now - ns) * 1e-9 if ns >= 0 else 0.0,
+                                     HOLD_HORIZON_S, lim)
+                         for v, r, ns in zip(self.newest.tolist(), self.newest_rate.tolist(),
+                                             self.newest_ns.tolist())])
 
     def _compare(self, names, efforts, have: dict) -> list:
         """Return the (drive, torque) not in ``have``; count duplicates and conflicts."""

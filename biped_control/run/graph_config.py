@@ -39,7 +39,7 @@ GRAPH_KEYS = ('synergy_file', 'mode', 'timing', 'control_period', 'duration', 'f
               'clock_period', 'push', 'gait_change', 'synergy_library', 'steps',
               'stall_timeout', 'sensor_delay', 'stability_monitor', 'replanner',
               'load_estimate', 'plant_mass_scale', 'servo_bank', 'intra_process',
-              'background_nice')
+              'background_nice', 'pipeline', 'command_hold')
 
 
 #: Wall time (s) without a tick after which a graph that has started counts as hung (the
@@ -80,6 +80,8 @@ def load_graph_config(path: str | None) -> dict:
             'bag': get(g, 'bag', 'graph', 'bool'),
             'clock_period': get(g, 'clock_period', 'graph', lo=0.0, hi=0.05, default=0.02),
             'sensor_delay': get(g, 'sensor_delay', 'graph', lo=0.0, hi=0.1, default=0.0),
+            'pipeline': get(g, 'pipeline', 'graph', 'bool', default=False),
+            'command_hold': get(g, 'command_hold', 'graph', 'str', default='first_order'),
             'load_estimate': get(g, 'load_estimate', 'graph', lo=0.0, hi=10.0, default=0.0),
             'plant_mass_scale': get(g, 'plant_mass_scale', 'graph', lo=0.5, hi=2.0,
                                     default=1.0),
@@ -122,7 +124,8 @@ def load_graph_config(path: str | None) -> dict:
         raise ConfigError(f'{p}: {exc}') from None
     for key, allowed in (('mode', ('composed', 'processes')),
                          ('timing', ('lockstep', 'realtime')),
-                         ('compensation', ('none', 'gyro', 'transducer', 'auto'))):
+                         ('compensation', ('none', 'gyro', 'transducer', 'auto')),
+                         ('command_hold', ('first_order', 'zero_order'))):
         if cfg[key] not in allowed:
             raise ConfigError(f'{p}: graph.{key}: must be one of {", ".join(allowed)}, '
                               f'got {cfg[key]!r}')
@@ -217,6 +220,8 @@ def node_plan(cfg: dict) -> list:
              {**common, 'mode': cfg['timing'],
               'control_period': cfg['control_period'], 'duration': cfg['duration'],
               'clock_every': clock_every(cfg), 'sensor_delay': cfg.get('sensor_delay', 0.0),
+              'pipeline': bool(cfg.get('pipeline', False)),
+              'command_hold': cfg.get('command_hold', 'first_order'),
               'command_publishers': 1 if bank else len(LEG_AND_TRUNK),
               'mass_scale': cfg.get('plant_mass_scale', 1.0), **servo}),
             ('load_feedforward', 'LoadFeedforward', 'load_feedforward',
@@ -294,6 +299,10 @@ def check_graph(cfg: dict) -> None:
     if abs(ratio - round(ratio)) > 1e-6:
         raise ConfigError(f"graph.sensor_delay: {cfg['sensor_delay']} s must be an integer "
                           f'multiple of the model timestep {ts} s')
+    if cfg.get('pipeline') and cfg.get('sensor_delay', 0.0) < cfg['control_period'] - 1e-12:
+        raise ConfigError(f"graph.pipeline needs graph.sensor_delay >= control_period "
+                          f"({cfg['control_period']:g} s), got {cfg.get('sensor_delay', 0.0):g} "
+                          's: the readings of tick k+1 must exist at tick k')
     pu = cfg.get('push')
     if pu:
         if mujoco.mj_name2id(bm.model, mujoco.mjtObj.mjOBJ_BODY, pu['body']) <= 0:
