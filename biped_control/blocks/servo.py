@@ -238,7 +238,12 @@ def demand_rate(kp: float, u: float, u_next: float, dt: float, phi_rate: float) 
     return kp * ((u_next - u) / dt - phi_rate)
 
 
-def held_demand(demand: float, rate: float, age: float, horizon: float,
+#: How far (s) a late demand is extrapolated with its rate, at most (:func:`held_demand`; the
+#: plant simulator's command_hold): a few ticks at the graph's rates, not a prediction.
+HOLD_HORIZON_S = 0.02
+
+
+def held_demand(demand: float, rate: float, age: float, horizon: float = HOLD_HORIZON_S,
                 limit: float = math.inf) -> float:
     """Return a demand ``age`` seconds old held to first order: ``demand + rate age``.
 

@@ -105,7 +105,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 
-from ..blocks.servo import held_demand
+from ..blocks.servo import held_demand, HOLD_HORIZON_S
 from ..plant.model import BipedModel, COORDS
 from ..plant.simulation import Plant, TRANSDUCER_ORDER
 from ..params import load_limits
@@ -175,9 +175,6 @@ UNSTABLE_STATUS = 4
 INTERFERENCE_STATUS = 5
 #: Pushes held for a later stamp, at most.
 MAX_PENDING_PUSHES = 100
-
-#: Realtime: how far (s) a late demand is extrapolated with its rate, at most (command_hold).
-HOLD_HORIZON_S = 0.02
 
 #: Realtime: commands held for a tick not stepped yet (pipeline: the next tick's), at most.
 MAX_AHEAD = 4 * len(COORDS)
