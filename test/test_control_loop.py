@@ -219,6 +219,30 @@ def test_sensor_delay_feeds_older_readings(bm, syn):
     assert np.array_equal(b['torques'], cl.run(syn, 0.05, bm=bm, sensor_delay=0.004)['torques'])
 
 
+def test_late_commands_held_to_first_order_keep_the_walk(syn):
+    """late_share: ticks drawn late step on the previous demands; the first-order hold carries.
+
+    At 250 Hz with the shipped transducer path, 30 % of the ticks late (seeded: the same
+    ticks for both holds), 10 s: held at their value the demands miss the program's and the
+    feedforward's motion over the tick, and the tracking error more than doubles, with ticks
+    without ground force (docs/bench/late_commands.md: the 60 s run falls); held to first
+    order with the servos' rates, the tracking is within a fifth of the run without late
+    ticks, and no tick loses the ground.
+    """
+    kw = dict(control_dt=0.004, compensation='transducer', late_share=0.3, seed=1)
+    first = cl.run(syn, 10.0, command_hold='first_order', **kw)
+    zero = cl.run(syn, 10.0, command_hold='zero_order', **kw)
+    base = cl.summarize(cl.run(syn, 10.0, control_dt=0.004, compensation='transducer'))
+    assert 0.25 < first['late'].mean() < 0.35 and not first['late'][0]
+    assert np.array_equal(first['late'][:len(zero['t'])], zero['late'])   # the same draws
+    s, z = cl.summarize(first), cl.summarize(zero)
+    assert not first['fallen'] and s['no_force_ticks'] == 0, s
+    assert s['rms_all_deg'] < 1.2 * base['rms_all_deg'], (s, base)
+    assert z['rms_all_deg'] > 2.0 * s['rms_all_deg'] and z['no_force_ticks'] > 0, z
+    with pytest.raises(ValueError, match='late_share'):
+        cl.run(syn, 0.01, late_share=0.1, rate_loop='servo')
+
+
 def test_a_stiffer_stance_ankle_holds_its_program_closer(syn):
     """stance_gain 3: the stance ankle's error in measured single support shrinks.
 

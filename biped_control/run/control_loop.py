@@ -63,8 +63,8 @@ from ..blocks.compensation import CompensationParams, GyroCompensation, Transduc
 from ..blocks.load_estimate import LoadEstimator
 from ..blocks.program import (FunctionGenerators, KnotProgram, LoadFeedforward,
                               make_servo_params, stack_servo_params)
-from ..blocks.servo import (load_shares, PneumaticServo, ServoParams, stance_command,
-                            valve_demand)
+from ..blocks.servo import (demand_rate, held_demand, HOLD_HORIZON_S, load_shares,
+                            PneumaticServo, ServoParams, stance_command, valve_demand)
 from ..blocks.transducer import all_loaded, LOAD_THRESHOLD, measured_support
 from ..plant.model import BipedModel, COORDS, SIDES
 from ..params import load_limits
@@ -132,7 +132,8 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         plant_mass_scale: float = 1.0, load_estimate: float = 0.0,
         program_knots: float = 0.0, engage_margin: float | None = None,
         rate_loop: str = 'drive', stance_gain: float = 1.0,
-        program_at_reading: bool = False) -> dict:
+        program_at_reading: bool = False, late_share: float = 0.0,
+        command_hold: str = 'first_order', seed: int = 0) -> dict:
     """Run the loop of Fig. 18 for ``duration`` seconds of simulated time; return the record.
 
     ``feedforward`` switches the signal generator (``K_j = 0`` when off, at the same gains).
@@ -178,6 +179,15 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     time of the reading they act on, ``phi_j(t - sensor_delay) - phi``, instead of at the
     tick (the feedforward K_j stays the tick's): a delayed reading then no longer counts the
     program's own motion over the delay as an error (measured in the same section).
+    ``late_share`` (0: off; ``rate_loop='drive'`` only) models the real-time graph's late
+    commands: each tick after the first is drawn late with this probability (numpy's
+    generator seeded with ``seed``, so deterministic): its demands arrive after the plant has
+    stepped it, so the plant steps it on the previous tick's (the newest it has, one tick old)
+    and they are the newest for the next tick; held as the plant simulator's
+    ``command_hold`` does:
+    ``'first_order'`` with the rate the servo sends with them (blocks.servo.demand_rate and
+    held_demand: extrapolated for up to ``HOLD_HORIZON_S``), ``'zero_order'`` at their value;
+    ``late`` (N,) in the record marks the ticks drawn (measured in docs/bench/late_commands.md).
 
     Returns a dict of arrays over the ticks: ``t`` (N,), ``q``, ``dq``, ``q_ref``, ``torques``,
     ``dM`` (N, 8), ``zmp`` (measured CoP, N x 3, NaN without support), ``zmp_ref`` (the law
@@ -196,6 +206,12 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         raise ValueError(f"rate_loop must be 'drive' or 'servo', got {rate_loop!r}")
     if torque0 not in ('loads', 'zero'):
         raise ValueError(f"torque0 must be 'loads' or 'zero', got {torque0!r}")
+    if not 0.0 <= late_share < 1.0 or (late_share and rate_loop != 'drive'):
+        raise ValueError(f"late_share must be in [0, 1), with rate_loop 'drive', got "
+                         f'{late_share}')
+    if command_hold not in ('first_order', 'zero_order'):
+        raise ValueError(f"command_hold must be 'first_order' or 'zero_order', got "
+                         f'{command_hold!r}')
     bm = bm if bm is not None else BipedModel()
     syn.check_biped(bm.params, "the reference loop's model")
     sp = list(servo_params) if servo_params is not None else \
@@ -253,6 +269,9 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     rec['path'] = np.zeros(N, dtype=int)
     rec['load_scale'] = np.ones(N)
     rec['margin'] = np.full(N, np.nan)
+    rec['late'] = np.zeros(N, dtype=bool)
+    rng = np.random.default_rng(seed)
+    previous = None             # late_share: (demands, rates) of the previous tick
     t_fall = math.nan
     n_done = N
     # sensor readings at every physics step of the last n_delay steps (oldest first)
@@ -309,6 +328,21 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         if at_drive:                # the position channel; the drives close the rate loop
             tq = np.array([valve_demand(kp[j], float(u[j]), float(q[j]), float(dM[j]), limit)
                            for j in range(_N8)])
+            if late_share:          # the servos' rates, then the tick drawn late or not
+                u1 = (knots.command(t + control_dt, feedforward) if knots is not None else
+                      fg(t + control_dt) + (ff.equivalent_input(
+                          t + control_dt, fg(t + control_dt, 1), sp, scale)
+                          if feedforward else 0.0))
+                rates = [demand_rate(kp[j], float(u[j]), float(u1[j]), control_dt,
+                                     float(dq[j])) for j in range(_N8)]
+                fresh = (tq, rates)
+                if previous is not None and rng.random() < late_share:
+                    rec['late'][k] = True
+                    d0, r0 = previous
+                    tq = d0 if command_hold == 'zero_order' else np.array(
+                        [held_demand(d0[j], r0[j], control_dt, HOLD_HORIZON_S, limit)
+                         for j in range(_N8)])
+                previous = fresh
         else:
             tq = np.array([servos[j].step(control_dt, float(u[j]), float(q[j]),
                                           float(dq[j]), float(dM[j])) for j in range(_N8)])
