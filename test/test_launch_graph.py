@@ -52,9 +52,33 @@ def test_default_graph_file_and_plan():
         == params['plant_simulator']['start_state_subscribers'] + 7
 
 
+def test_the_niceness_of_each_node_and_the_real_time_keys():
+    """background_nice: the program publishers at n, the feedback blocks at n/2 in real time.
+
+    In lock-step the servos wait for the compensating moment, so the feedback blocks stay at
+    0 there.  pipeline needs a sensor delay of a tick; command_hold is one of two holds.
+    """
+    from biped_control.run.graph_config import check_graph
+    from biped_control.run.launch_graph import niceness
+    cfg = load_graph_config(None)
+    n = cfg['background_nice']
+    assert n >= 2
+    rt = {**cfg, 'timing': 'realtime'}
+    for mod, lock, real in (('function_generator', n, n), ('load_feedforward', n, n),
+                            ('transducer_feedback', 0, n // 2), ('compensator', 0, n // 2),
+                            ('joint_servo', 0, 0), ('plant_simulator', 0, 0)):
+        assert (niceness(mod, cfg), niceness(mod, rt)) == (lock, real), mod
+    assert cfg['pipeline'] is False and cfg['command_hold'] == 'first_order'
+    with pytest.raises(ConfigError, match='pipeline needs graph.sensor_delay'):
+        check_graph({**cfg, 'pipeline': True, 'sensor_delay': 0.0})
+    plant = node_plan({**cfg, 'pipeline': True, 'sensor_delay': 0.002})[0][3]
+    assert plant['pipeline'] is True and plant['command_hold'] == 'first_order'
+
+
 @pytest.mark.parametrize('key, value, match', [
     ('mode', 'threads', 'graph.mode'),
     ('timing', 'fast', 'graph.timing'),
+    ('command_hold', 'second_order', 'graph.command_hold'),
     ('control_period', -1.0, 'graph.control_period'),
     ('feedforward', 'yes', 'graph.feedforward'),
     ('servo_bank', 'yes', 'graph.servo_bank'),

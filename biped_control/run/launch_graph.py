@@ -72,6 +72,22 @@ def _die_with_parent() -> None:
 #: next /clock, so they can wait for a core; the control chain (plant, servos, transducer
 #: block, compensator) cannot (graph key ``background_nice``).
 AHEAD_OF_THE_TICK = ('function_generator', 'load_feedforward')
+#: The feedback blocks, which in real time the servos do not wait for (they take the newest
+#: compensating moment): niceness +n/2 there, so that the plant and the servos, the one path
+#: a command must take within the tick, get the cores first (``background_nice``).
+BESIDE_THE_TICK = ('transducer_feedback', 'compensator')
+
+
+def niceness(mod: str, cfg: dict) -> int:
+    """Return the niceness the node module ``mod`` runs at in processes mode (``cfg``'s graph).
+
+    ``background_nice`` n for :data:`AHEAD_OF_THE_TICK`, n/2 for :data:`BESIDE_THE_TICK` in
+    real time, 0 for the others.
+    """
+    nice = int(cfg.get('background_nice', 0))
+    if mod in AHEAD_OF_THE_TICK:
+        return nice
+    return nice // 2 if mod in BESIDE_THE_TICK and cfg['timing'] == 'realtime' else 0
 
 
 def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
@@ -82,8 +98,9 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
     writes its tick count, sim and wall time to ``result_file`` when it reaches the duration.
     ``status`` in the result: 0 upright at the end, 1 fallen or a node died, 130 interrupted.
     With ``background_nice`` n > 0 the processes of :data:`AHEAD_OF_THE_TICK` run at niceness
-    +n and, with ``lower_self`` (the command line's case: an unprivileged process cannot
-    raise its priority again, so a caller that goes on keeps its own), the launcher too, at
+    +n, in real time those of :data:`BESIDE_THE_TICK` at +n/2 (:func:`niceness`), and, with
+    ``lower_self`` (the command line's case: an unprivileged process cannot raise its
+    priority again, so a caller that goes on keeps its own), the launcher too, at
     +n/2 once every node has started (its scenario stamps its events ahead, its recorder only
     listens), so that on a loaded machine the control chain gets the cores first.
     """
@@ -121,7 +138,7 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                    '-r', f'__node:={name}']
             for k, v in params.items():
                 cmd += ['-p', f'{k}:={_ros_value(v)}']
-            later = nice if mod in AHEAD_OF_THE_TICK else 0
+            later = niceness(mod, cfg)
 
             def before_exec():
                 _die_with_parent()
