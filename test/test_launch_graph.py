@@ -52,7 +52,7 @@ def test_default_graph_file_and_plan():
         == params['plant_simulator']['start_state_subscribers'] + 7
 
 
-def test_the_niceness_of_each_node_and_the_real_time_keys():
+def test_the_niceness_of_each_node_and_the_real_time_keys(level_file):
     """background_nice: the program publishers at n, the feedback blocks at n/2 in real time.
 
     In lock-step the servos wait for the compensating moment, so the feedback blocks stay at
@@ -60,7 +60,7 @@ def test_the_niceness_of_each_node_and_the_real_time_keys():
     """
     from biped_control.run.graph_config import check_graph
     from biped_control.run.launch_graph import niceness
-    cfg = load_graph_config(None)
+    cfg = {**load_graph_config(None), 'synergy_file': str(level_file)}
     n = cfg['background_nice']
     assert n >= 2
     rt = {**cfg, 'timing': 'realtime'}
