@@ -555,7 +555,9 @@ def test_the_walking_graph_carries_the_margin(level, tmp_path, monkeypatch):
     assert s['median'] > 0.7 and s['outside'] < 0.2 and s['frontal']['median'] > 0.7
     assert 0.7 < s['frontal']['ticks'] / len(m) < 0.9       # single support: 80 % of the gait
     assert statuses and any('min_margin' in v for _, _, v in statuses)
-    assert max(float(v['ticks']) for _, _, v in statuses) > 500
+    # the diagnostics' 1 Hz wall-clock timer samples the count while the 2 s walk steps
+    # (over 1 s of wall time at under 2x real time): some sample after the first tick
+    assert max(float(v['ticks']) for _, _, v in statuses) > 0
     cfg.update(duration=0.2, stability_monitor=False, bag=True)
     run_composed(cfg, log=lambda *a: None, bag_path=tmp_path / 'plain')
     plain = read_run(tmp_path / 'plain')
