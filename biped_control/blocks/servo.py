@@ -241,6 +241,8 @@ def demand_rate(kp: float, u: float, u_next: float, dt: float, phi_rate: float) 
 #: How far (s) a late demand is extrapolated with its rate, at most (:func:`held_demand`; the
 #: plant simulator's command_hold): a few ticks at the graph's rates, not a prediction.
 HOLD_HORIZON_S = 0.02
+#: How a plant holds a demand that came late: with its rate (:func:`held_demand`), or as it was.
+COMMAND_HOLDS = ('first_order', 'zero_order')
 
 
 def held_demand(demand: float, rate: float, age: float, horizon: float = HOLD_HORIZON_S,

@@ -105,7 +105,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 
-from ..blocks.servo import held_demand, HOLD_HORIZON_S
+from ..blocks.servo import COMMAND_HOLDS, held_demand
 from ..plant.model import BipedModel, COORDS
 from ..plant.simulation import Plant, TRANSDUCER_ORDER
 from ..params import load_limits
@@ -154,7 +154,7 @@ PARAMS = (
     ParameterSpec('command_hold', 'first_order', 'realtime: a tick stepped before its command '
                   'arrived holds the newest demand to first order, with the rate the servo '
                   'sent (joint_commands velocity), for up to 0.02 s (first_order), or at its '
-                  'value (zero_order)', read_only=True, choices=('first_order', 'zero_order')),
+                  'value (zero_order)', read_only=True, choices=COMMAND_HOLDS),
     ParameterSpec('pipeline', False, 'publish the readings of tick k+1 as soon as the plant '
                   'has stepped to tick k (they are sensor_delay old, which must be at least '
                   'control_period), so that the graph computes tick k+1 while the plant waits '
@@ -221,7 +221,7 @@ class PlantSimulator(BipedNode):
         self.applied = np.asarray(info['loads'], dtype=float).copy()   # effort of tick 0
         self.pending: dict[str, float] = {}        # lockstep: commands of the current tick
         self.pending_next: dict[str, float] = {}   # lockstep, pipeline: of the next tick
-        self.ahead = []          # realtime: (stamp ns, drive, torque) for a tick not yet due
+        self.ahead = []          # realtime: (stamp ns, drive, torque, rate), a tick not yet due
         self.newest = np.zeros(len(COORDS))         # realtime: newest torque per drive
         self.newest_rate = np.zeros(len(COORDS))    # realtime: its rate (N m/s)
         self.latencies = []     # s, per tick: joint_states published -> the 8th command in
@@ -535,9 +535,10 @@ class PlantSimulator(BipedNode):
         first = self.tick
         for _ in range(n):
             self._due_commands()
-            if int(self.newest_ns.min()) < self.tick * self.period_ns:
+            late = int(self.newest_ns.min()) < self.tick * self.period_ns
+            if late:
                 self.counters['late_command_ticks'] += 1    # some drive's is of an older tick
-            if not self.advance(self._held()):
+            if not self.advance(self._held() if late else self.newest):
                 break
         stepped = self.tick - first
         if stepped == 0 or self.unstable:
@@ -649,11 +650,10 @@ class PlantSimulator(BipedNode):
         (``realtime_start: matched``) commands zero.
         """
         now = self.tick * self.period_ns
-        if self.p['command_hold'] == 'zero_order' or int(self.newest_ns.min()) >= now:
+        if self.p['command_hold'] == 'zero_order':
             return self.newest
         lim = self.limits.max_torque
-        return np.array([held_demand(v, r, (now - ns) * 1e-9 if ns >= 0 else 0.0,
-                                     HOLD_HORIZON_S, lim)
+        return np.array([held_demand(v, r, (now - ns) * 1e-9 if ns >= 0 else 0.0, limit=lim)
                          for v, r, ns in zip(self.newest.tolist(), self.newest_rate.tolist(),
                                              self.newest_ns.tolist())])
 

@@ -63,7 +63,7 @@ from ..blocks.compensation import CompensationParams, GyroCompensation, Transduc
 from ..blocks.load_estimate import LoadEstimator
 from ..blocks.program import (FunctionGenerators, KnotProgram, LoadFeedforward,
                               make_servo_params, stack_servo_params)
-from ..blocks.servo import (demand_rate, held_demand, HOLD_HORIZON_S, load_shares,
+from ..blocks.servo import (COMMAND_HOLDS, demand_rate, held_demand, load_shares,
                             PneumaticServo, ServoParams, stance_command, valve_demand)
 from ..blocks.transducer import all_loaded, LOAD_THRESHOLD, measured_support
 from ..plant.model import BipedModel, COORDS, SIDES
@@ -186,7 +186,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     and they are the newest for the next tick; held as the plant simulator's
     ``command_hold`` does:
     ``'first_order'`` with the rate the servo sends with them (blocks.servo.demand_rate and
-    held_demand: extrapolated for up to ``HOLD_HORIZON_S``), ``'zero_order'`` at their value;
+    held_demand: extrapolated for up to HOLD_HORIZON_S), ``'zero_order'`` at their value;
     ``late`` (N,) in the record marks the ticks drawn (measured in docs/bench/late_commands.md).
 
     Returns a dict of arrays over the ticks: ``t`` (N,), ``q``, ``dq``, ``q_ref``, ``torques``,
@@ -209,7 +209,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     if not 0.0 <= late_share < 1.0 or (late_share and rate_loop != 'drive'):
         raise ValueError(f"late_share must be in [0, 1), with rate_loop 'drive', got "
                          f'{late_share}')
-    if command_hold not in ('first_order', 'zero_order'):
+    if command_hold not in COMMAND_HOLDS:
         raise ValueError(f"command_hold must be 'first_order' or 'zero_order', got "
                          f'{command_hold!r}')
     bm = bm if bm is not None else BipedModel()
@@ -340,7 +340,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
                     rec['late'][k] = True
                     d0, r0 = previous
                     tq = d0 if command_hold == 'zero_order' else np.array(
-                        [held_demand(d0[j], r0[j], control_dt, HOLD_HORIZON_S, limit)
+                        [held_demand(d0[j], r0[j], control_dt, limit=limit)
                          for j in range(_N8)])
                 previous = fresh
         else:

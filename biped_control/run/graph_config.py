@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..blocks.servo import COMMAND_HOLDS
 from ..plant.model import COORDS
 from ..params import ConfigError, get, load_yaml
 
@@ -125,7 +126,7 @@ def load_graph_config(path: str | None) -> dict:
     for key, allowed in (('mode', ('composed', 'processes')),
                          ('timing', ('lockstep', 'realtime')),
                          ('compensation', ('none', 'gyro', 'transducer', 'auto')),
-                         ('command_hold', ('first_order', 'zero_order'))):
+                         ('command_hold', COMMAND_HOLDS)):
         if cfg[key] not in allowed:
             raise ConfigError(f'{p}: graph.{key}: must be one of {", ".join(allowed)}, '
                               f'got {cfg[key]!r}')
