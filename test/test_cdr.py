@@ -142,14 +142,21 @@ def test_cdr_bytes_are_the_wire_length_and_decode() -> None:
     """The recorder's bytes of a message object have rosbags' exact CDR length and content.
 
     rosbags' serializer is independent of rclpy's; rclpy's serialize_message is longer for
-    every JointState with an empty sequence here (its buffer's estimate).
+    every JointState with an empty sequence here (its buffer's estimate).  The bytes are
+    nodes.cdr's own writer's: rclpy reads them back to the same message, and they are
+    rclpy's bytes up to the padding (which rclpy leaves uninitialized) and the length.
     """
-    from rclpy.serialization import serialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
 
-    from biped_control.nodes.cdr import cdr_bytes
+    from biped_control.nodes.cdr import cdr_body_end, cdr_bytes
     longer = 0
     for msg, ty in _messages():
         data = cdr_bytes(msg)
+        assert deserialize_message(data, type(msg)) == msg, ty
+        ref = serialize_message(msg)[:4 + cdr_body_end(msg)]
+        assert len(data) == len(ref), ty
+        same = np.frombuffer(data, np.uint8) == np.frombuffer(ref, np.uint8)
+        assert np.all(same | (np.frombuffer(data, np.uint8) == 0)), ty   # only padding differs
         back = TYPES.deserialize_cdr(data, ty)          # refuses trailing bytes
         assert len(data) == len(TYPES.serialize_cdr(back, ty)), ty
         longer += len(serialize_message(msg)) > len(data)
@@ -160,3 +167,22 @@ def test_cdr_bytes_are_the_wire_length_and_decode() -> None:
             assert back.header.frame_id == msg.header.frame_id
             assert back.header.stamp.nanosec == msg.header.stamp.nanosec
     assert longer >= 4
+
+
+def test_cdr_bytes_of_a_type_the_writer_does_not_know_come_from_rclpy(monkeypatch) -> None:
+    """A class with a field type not in the writer's table: rclpy's bytes, cut to the length.
+
+    (No standard message the graph uses has one; here float64 is taken out of the table.)
+    """
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+
+    from biped_control.nodes import cdr
+    monkeypatch.setattr(cdr, '_WRITERS', {})
+    monkeypatch.setitem(cdr._FORMAT, 'double', None)
+    msg = JointState(name=['a'], effort=[2.0])
+    assert cdr._writer(JointState) is None
+    data = cdr.cdr_bytes(msg)
+    assert len(data) == 4 + cdr.cdr_body_end(msg) < len(serialize_message(msg))
+    assert deserialize_message(data, JointState) == msg
+    TYPES.deserialize_cdr(data, 'sensor_msgs/msg/JointState')    # refuses trailing bytes

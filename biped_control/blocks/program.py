@@ -65,7 +65,7 @@ class ProgramWindow:
 
     def covers(self, t: float) -> bool:
         """Return whether t lies within the window."""
-        return self.t[0] <= t <= self.t[-1]
+        return self._tl[0] <= t <= self._tl[-1]
 
     def value(self, t: float) -> float:
         """Return the position of channel 0 at t (cubic Hermite, clamped), as a float.

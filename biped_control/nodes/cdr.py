@@ -160,14 +160,216 @@ def cdr_body_end(msg, pos: int = 0) -> int:
 def cdr_bytes(msg) -> bytes:
     """Return ``msg`` serialized as it comes off the wire (CDR, with its 4-byte header).
 
-    rclpy's ``serialize_message`` (rmw_fastrtps) returns the estimated size of the buffer, not
-    the serialized length: a message with an empty float64 sequence gets 4-12 bytes too many
-    (foot_forces: 140 bytes for 132), which rosbags refuses to read.  The length here is the
-    message's exact CDR length (primitives aligned to their size from the body's start;
-    strings and sequences after a uint32 length), which is what DDS carries.
+    Written by a per-class writer (:func:`_writer`, compiled once per message class from its
+    IDL field types): primitives aligned to their size from the body's start, strings and
+    sequences after a uint32 length, little endian, which is what DDS carries.  It is not
+    rclpy's ``serialize_message``: with the cut to the exact length that took the recorder
+    about 0.2 ms of a composed tick for its six messages, and this writer half as much
+    (docs/benchmarks.md, "The recorder's serializer"); and rmw_fastrtps's returns the
+    estimated size of its buffer, not the serialized length, so that a message with an empty
+    float64 sequence gets 4-12 bytes too many (foot_forces: 140 bytes for 132), which rosbags
+    refuses to read.  The padding bytes are zeros (rclpy leaves them uninitialized).  A class
+    with a field type the writer does not know (wide strings) is serialized by rclpy and cut
+    to its exact length (:func:`cdr_body_end`).
     """
-    data = serialize_message(msg)
-    return data[:4 + cdr_body_end(msg)]
+    w = _writer(type(msg))
+    if w is None:
+        return rclpy_cdr_bytes(msg)
+    parts = [_HEADER]
+    w(msg, parts, 0)
+    return b''.join(parts)
+
+
+def rclpy_cdr_bytes(msg) -> bytes:
+    """Return rclpy's ``serialize_message(msg)`` cut to the exact CDR length.
+
+    The padding is as rclpy leaves it (uninitialized): :func:`cdr_bytes`' path for a type its
+    writer does not know.
+    """
+    return serialize_message(msg)[:4 + cdr_body_end(msg)]
+
+
+#: struct format characters of the primitive types the writer knows (little endian).
+_FORMAT = {'boolean': '?', 'octet': 'B', 'int8': 'b', 'uint8': 'B', 'int16': 'h',
+           'uint16': 'H', 'int32': 'i', 'uint32': 'I', 'int64': 'q', 'uint64': 'Q', 'float': 'f',
+           'double': 'd'}
+_ZEROS = tuple(bytes(k) for k in range(8))
+_U32 = struct.Struct('<I')
+_WRITERS: dict = {}
+
+
+def _writer(cls):
+    """Return ``write(msg, parts, pos) -> pos`` for message class ``cls``, or None.
+
+    ``write`` appends the CDR bytes of ``msg``, which starts at body offset ``pos``, to the
+    list ``parts`` and returns the offset after it.  None: a field type it does not know.
+    """
+    if cls not in _WRITERS:
+        try:
+            _WRITERS[cls] = _struct_writer(cls)
+        except TypeError:
+            _WRITERS[cls] = None
+    return _WRITERS[cls]
+
+
+def _struct_writer(cls):
+    """Return the writer of message class ``cls`` (raises TypeError for an unknown type)."""
+    fields = list(zip(cls.get_fields_and_field_types(), cls.SLOT_TYPES))
+    if all(_fixed(t) for _, t in fields):
+        return _fixed_writer(cls)
+    steps = tuple((name, _field_writer(t)) for name, t in fields)
+
+    def write(msg, parts, pos):
+        for name, w in steps:
+            pos = w(getattr(msg, name), parts, pos)
+        return pos
+    return write
+
+
+def _fixed_writer(cls):
+    """Return the writer of a message of fixed layout: one ``struct`` per start modulo 8."""
+    getters = []        # (attribute path, count or None for a scalar, primitive type name)
+
+    def flatten(c, path):
+        for name, t in zip(c.get_fields_and_field_types(), c.SLOT_TYPES):
+            if isinstance(t, NamespacedType):
+                flatten(_message_class(t), path + (name,))
+            elif isinstance(t, Array) and isinstance(t.value_type, BasicType):
+                getters.append((path + (name,), t.size, t.value_type.typename))
+            elif isinstance(t, BasicType):
+                getters.append((path + (name,), None, t.typename))
+            else:
+                raise TypeError(f'no CDR writer for {t!r}')
+    flatten(cls, ())
+    packs = []
+    for r in range(8):
+        fmt, pos = '<', r
+        for _, count, typename in getters:
+            n = _PRIMITIVE[typename]
+            c = _FORMAT.get(typename)
+            if c is None:
+                raise TypeError(f'no CDR writer for {typename}')
+            fmt += 'x' * (-pos % n) + (f'{count}{c}' if count else c)
+            pos = _align(pos, n) + n * (count or 1)
+        packs.append((struct.Struct(fmt), pos - r))
+
+    def values(msg):
+        out = []
+        for path, count, _ in getters:
+            v = msg
+            for name in path:
+                v = getattr(v, name)
+            if count:
+                out.extend(v.tolist() if isinstance(v, np.ndarray) else v)
+            else:
+                out.append(v)
+        return out
+
+    def write(msg, parts, pos):
+        pack, size = packs[pos % 8]
+        parts.append(pack.pack(*values(msg)))
+        return pos + size
+    return write
+
+
+def _basic_writer(typename: str):
+    c = _FORMAT.get(typename)
+    if c is None:
+        raise TypeError(f'no CDR writer for {typename}')
+    one, n = struct.Struct('<' + c), _PRIMITIVE[typename]
+
+    def write(v, parts, pos):
+        pad = -pos % n
+        parts.append(_ZEROS[pad] + one.pack(v) if pad else one.pack(v))
+        return pos + pad + n
+    return write, c, n
+
+
+def _string_write(v, parts, pos):
+    b = v.encode()
+    pad = -pos % 4
+    parts.append(b''.join((_ZEROS[pad], _U32.pack(len(b) + 1), b, b'\x00')))
+    return pos + pad + 5 + len(b)
+
+
+@lru_cache(maxsize=64)
+def _strings_bytes(v: tuple, seq: bool, start: int) -> tuple[bytes, int]:
+    """Return the bytes of a sequence (or array) of strings that starts at ``start`` (mod 4)."""
+    parts = []
+    pos = start
+    if seq:
+        pos = _string_list_head(parts, pos, len(v))
+    for x in v:
+        pos = _string_write(x, parts, pos)
+    return b''.join(parts), pos - start
+
+
+def _string_list_head(parts, pos, m):
+    pad = -pos % 4
+    parts.append(_ZEROS[pad] + _U32.pack(m))
+    return pos + pad + 4
+
+
+def _strings_writer(seq: bool):
+    """Return the writer of a sequence (or array) of strings: cached (joint names repeat)."""
+    def write(v, parts, pos):
+        b, n = _strings_bytes(tuple(v), seq, pos % 4)
+        parts.append(b)
+        return pos + n
+    return write
+
+
+def _values_bytes(v, c: str, dtype: np.dtype) -> bytes:
+    """Return the little-endian bytes of a primitive sequence or array ``v``."""
+    if isinstance(v, np.ndarray):
+        return np.ascontiguousarray(v, dtype=dtype).tobytes()
+    if isinstance(v, (bytes, bytearray)):
+        return bytes(v)
+    return struct.pack(f'<{len(v)}{c}', *v)
+
+
+def _field_writer(t):
+    """Return ``write(value, parts, pos) -> pos`` for a field of IDL type ``t``."""
+    if isinstance(t, BasicType):
+        return _basic_writer(t.typename)[0]
+    if isinstance(t, AbstractString):
+        return _string_write
+    if isinstance(t, NamespacedType):
+        return _struct_writer(_message_class(t))
+    if not isinstance(t, (AbstractSequence, Array)):
+        raise TypeError(f'no CDR writer for {t!r}')
+    seq, vt = isinstance(t, AbstractSequence), t.value_type
+    if isinstance(vt, BasicType):
+        _, c, n = _basic_writer(vt.typename)
+        dtype = np.dtype('<' + c) if c != '?' else np.dtype(bool)
+
+        def basic(v, parts, pos):
+            m = len(v)
+            if seq:
+                pad = -pos % 4
+                parts.append(_ZEROS[pad] + _U32.pack(m) if pad else _U32.pack(m))
+                pos += pad + 4
+            if m:
+                pad = -pos % n
+                if pad:
+                    parts.append(_ZEROS[pad])
+                parts.append(_values_bytes(v, c, dtype))
+                pos += pad + n * m
+            return pos
+        return basic
+    if isinstance(vt, AbstractString):
+        return _strings_writer(seq)
+    item = _field_writer(vt)
+
+    def items(v, parts, pos):
+        if seq:
+            pad = -pos % 4
+            parts.append(_ZEROS[pad] + _U32.pack(len(v)) if pad else _U32.pack(len(v)))
+            pos += pad + 4
+        for x in v:
+            pos = item(x, parts, pos)
+        return pos
+    return items
 
 
 def cdr_stamp_ns(data: bytes) -> int | None:
