@@ -27,9 +27,17 @@ synergy with the transducer path, Plant.step wrapped to read the pads after ever
    programmed heel strike, the pad that carried the foot the step before, its force before and
    after, and the height of its sphere above the ground at the tick (MuJoCo's geom distance).
 
-Writes docs/bench/contact.md (or --out).  Usage (about 30 s):
+4. with ``--torsional`` values: the same walk with the pads' torsional friction set to each
+   (the plant's MuJoCo model edited after it is built, so the synergy made for the shipped
+   biped still applies: the synthesis does not depend on the contact), the centre of pressure
+   against the law, the transducer method's validity, the ticks without ground force and the
+   heading after the walk.  A foot standing on one pad turns on it when the moment about the
+   normal that the motion needs exceeds this friction times the pad's force.
+
+Writes docs/bench/contact.md (or --out).  Usage (about 30 s, and 25 s per torsional value):
 
     python bench/bench_contact.py [--synergy out/synergy/level/synergy.npz] [--seconds 12]
+        [--torsional 0.005 0.01 0.02 0.05]
 """
 
 import argparse
@@ -96,6 +104,27 @@ def walk(path: str, seconds: float) -> tuple:
             np.array([s[3] for s in steps]))
 
 
+def torsional_sweep(path: str, seconds: float, values) -> list:
+    """Return the table rows of walks with the pads' torsional friction set to ``values``."""
+    syn = Synergy.load(path)
+    rows = ['| torsional friction m | CoP median, p95 cm | transducer valid | ticks without '
+            'force | heading deg |', '|---|---|---|---|---|']
+    for v in values:
+        bm = BipedModel()
+        bm.model.geom_friction[:, 1] = v      # the pads' and the ground's (MuJoCo takes the max)
+        res = cl.run(syn, seconds, compensation='transducer', bm=bm)
+        sm = cl.summarize(res, settle=2.0)
+        ms = measured_support(res['forces'])
+        keep = (res['t'] > 2.0) & ms['single']
+        valid = np.sum(ms['valid'][keep]) / max(1, keep.sum())
+        shipped = ' (shipped)' if abs(v - bm.params.torsional_friction) < 1e-12 else ''
+        rows.append(f'| {v:g}{shipped} | {100 * sm["cop_err_median_m"]:.2f}, '
+                    f'{100 * sm["cop_err_p95_m"]:.2f} | {100 * valid:.0f} % | '
+                    f'{sm["no_force_ticks"]} | {sm["heading_deg"]:+.1f} |')
+        print(rows[-1], flush=True)
+    return rows
+
+
 def planned(syn: Synergy) -> tuple:
     """Return (phase in the half step, pads A/outer/inner) of the program's single support.
 
@@ -116,6 +145,8 @@ def main() -> None:
     ap.add_argument('--synergy', default='out/synergy/level/synergy.npz')
     ap.add_argument('--seconds', type=float, default=12.0)
     ap.add_argument('--out', default='docs/bench/contact.md')
+    ap.add_argument('--torsional', type=float, nargs='*', default=[],
+                    help='also walk with these torsional frictions of the pads (m)')
     args = ap.parse_args()
     syn, res, ts, fs, hs, zid = walk(args.synergy, args.seconds)
     t, F = res['t'], res['forces']
@@ -185,12 +216,24 @@ def main() -> None:
               '| tick s | since the strike ms | pad | force before, after N | height um |',
               '|---|---|---|---|---|']
     names = [f'{sd}_{nm}' for sd in SIDES for nm in TRANSDUCERS]
+    if not np.any(F.sum(axis=1) <= 0.0):
+        lines.append('| none | | | | |')
     for k in np.where(F.sum(axis=1) <= 0.0)[0]:
         i = int(np.argmin(np.abs(ts - t[k])))
         p = int(np.argmax(fs[i - 1]))
         since = 1e3 * (t[k] - h * np.floor(t[k] / h))
         lines.append(f'| {t[k]:.3f} | {since:.0f} | {names[p]} | {fs[i - 1, p]:.0f}, '
                      f'{fs[i + 1, p]:.0f} | {1e6 * hs[i, p]:+.2f} |')
+    if args.torsional:
+        lines += ['', '## The torsional friction of the pads', '',
+                  f'The same walk ({args.seconds:g} s, the transducer path) with the pads\' '
+                  'torsional friction (config/biped.yaml `contact.torsional_friction`: the '
+                  'largest moment about the normal over the normal force) set to each value; '
+                  'the centre of pressure against the law by measured contact after 2 s '
+                  '(control_loop.summarize), the share of measured single support in which the '
+                  'transducer method is valid, the ticks without ground force, the heading at '
+                  'the end.', '']
+        lines += torsional_sweep(args.synergy, args.seconds, args.torsional)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text('\n'.join(lines) + '\n')
     print('\n'.join(lines))

@@ -68,9 +68,11 @@ joints:       # ranges used for plausibility checks and the MuJoCo joint limits 
 
 contact:
   friction: 1.0
-  torsional_friction: 0.005 # m: the largest moment about the normal is this times the normal
-                            # force (a pad's contact patch of about 8 mm radius, 2/3 r mu); it
-                            # keeps a foot standing on one pad from spinning (docs/architecture.md)
+  torsional_friction: 0.02  # m: the largest moment about the normal is this times the normal
+                            # force: a pad's rubber disc of 3 cm radius (2/3 r mu; the sphere of
+                            # `radius` is only its collision shape). It keeps a foot standing on
+                            # one pad from spinning: with 0.005 (an 8 mm patch) the heel pad let
+                            # the foot turn 1.5 deg per step (docs/bench/contact.md)
   solref: [0.005, 1.0]
   solimp: [0.95, 0.99, 0.001]
 
