@@ -160,7 +160,10 @@ def main() -> None:
     phase = (t % h) / h
     keep = (t > 2.0) & ms['single']
     lines = ['# The transducer pads in single support, and the ticks without ground force', '',
-             f'`python bench/bench_contact.py --seconds {args.seconds:g}` on `{args.synergy}` '
+             f'`python bench/bench_contact.py --seconds {args.seconds:g}'
+             + (' --torsional ' + ' '.join(f'{v:g}' for v in args.torsional)
+                if args.torsional else '')
+             + f'` on `{args.synergy}` '
              '(the reference loop, lock-step, 500 Hz, the transducer path; the pads read after '
              'every physics step of 1 ms).', '',
              '## Which pad unloads', '',
