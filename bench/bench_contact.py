@@ -22,7 +22,8 @@ synergy with the transducer path, Plant.step wrapped to read the pads after ever
    left foot's outer pad, C the right foot's), the share of ticks in which each carries less
    than the transducer method's 10 N, and the share in which the method is valid;
 2. the centre of pressure against the ZMP that the plant's own motion requires (inverse
-   dynamics of its q, q', q'' on the contact-free model), and against the law, per tenth;
+   dynamics of its q, q', q'' on the contact-free model), and against the law, per tenth,
+   with the stance ankle's angle error and its torque against the synergy's nominal load;
 3. every tick without ground force, at the resolution of the physics step: the time since the
    programmed heel strike, the pad that carried the foot the step before, its force before and
    after, and the height of its sphere above the ground at the tick (MuJoCo's geom distance).
@@ -50,8 +51,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from biped_control.blocks.transducer import (LOAD_THRESHOLD, measured_support,  # noqa: E402
                                              planned_pad_forces)
+from biped_control.blocks.program import LoadProgram  # noqa: E402
 from biped_control.plant import simulation  # noqa: E402
-from biped_control.plant.model import BipedModel, SIDES, TRANSDUCERS  # noqa: E402
+from biped_control.plant.model import BipedModel, COORDS, SIDES, TRANSDUCERS  # noqa: E402
 from biped_control.run import control_loop as cl  # noqa: E402
 from biped_control.synergy_file import Synergy  # noqa: E402
 
@@ -202,14 +204,26 @@ def main() -> None:
               f'by {1e3 * np.median(gap):.4f} mm (median; max {1e3 * np.max(gap):.3f} mm) over '
               f'{int(ok.sum())} ticks of single support. So the error against the law is the '
               'motion\'s, not a model\'s. Per tenth of the half step, the median of the centre of '
-              'pressure minus the law (cm; x forward, y outward of the stance foot):', '',
-              '| phase | x cm | y outward cm |', '|---|---|---|']
+              'pressure minus the law (cm; x forward, y outward of the stance foot); and the '
+              'stance ankle: its angle minus the program\'s (deg), its torque minus the '
+              'nominal load F_L of the synergy (blocks.program.LoadProgram, N m), and that '
+              'torque error over the measured vertical force (cm: the shift of the centre of '
+              'pressure it makes, the foot in moment balance):', '',
+              '| phase | x cm | y outward cm | stance ankle deg | torque - F_L N m | '
+              'over F_z cm |', '|---|---|---|---|---|---|']
+    ankle = np.where(stance == 0, COORDS.index('l_ankle_pitch'), COORDS.index('r_ankle_pitch'))
+    rows = np.arange(len(t))
+    err = np.degrees(res['q'][rows, ankle] - res['q_ref'][rows, ankle])
+    dtau = res['torques'][rows, ankle] - LoadProgram(syn).at(t)[0][rows, ankle]
+    fz = np.maximum(F.sum(axis=1), 1.0)
     for b in range(10):
         sel = ok & (phase >= b / 10) & (phase < (b + 1) / 10)
         if sel.any():
             d = cop[sel] - law[sel]
             lines.append(f'| {b / 10:.1f} | {100 * np.median(d[:, 0]):+.2f} | '
-                         f'{100 * np.median(d[:, 1] * out[sel]):+.2f} |')
+                         f'{100 * np.median(d[:, 1] * out[sel]):+.2f} | '
+                         f'{np.median(err[sel]):+.3f} | {np.median(dtau[sel]):+.2f} | '
+                         f'{100 * np.median(dtau[sel] / fz[sel]):+.2f} |')
     lines += ['',
               '## The ticks without ground force', '',
               'At each tick whose six pad forces are all zero: the time since the last '
