@@ -287,12 +287,16 @@ def test_the_level_gait_walks_a_minute_with_the_whole_fig18(syn):
     (The shipped configuration, config/graph.yaml, with the delay of the issue's must-hold.)
     Measured contact: at most 5 of the 30000 ticks without ground force (the measured run
     has none); the centre of pressure within 2.5 cm of the ZMP law (median) in single
-    support; the transducer path acts; the heading stays within 5 deg.
+    support; the transducer path acts; the heading stays within 5 deg.  The transducer
+    method is valid in more than half of single support (54 % measured; 45 % when the pads'
+    torsional friction was 0.005 m and the stance foot turned on one pad, docs/benchmarks.md,
+    "Which pad unloads").
     """
     s = cl.summarize(cl.run(syn, 60.0, compensation='transducer', sensor_delay=0.005))
     assert not s['fallen'] and s['walked_s'] == 60.0
     assert s['no_force_ticks'] <= 5
     assert s['cop_err_median_m'] < 0.025, s
+    assert s['transducer_valid_frac'] > 0.5, s
     assert s['path_share']['transducer'] > 0.05
     assert abs(s['heading_deg']) < 5.0 and s['distance_m'] > 40.0
 
