@@ -28,17 +28,18 @@ synergy with the transducer path, Plant.step wrapped to read the pads after ever
    programmed heel strike, the pad that carried the foot the step before, its force before and
    after, and the height of its sphere above the ground at the tick (MuJoCo's geom distance).
 
-4. with ``--torsional`` values: the same walk with the pads' torsional friction set to each
-   (the plant's MuJoCo model edited after it is built, so the synergy made for the shipped
-   biped still applies: the synthesis does not depend on the contact), the centre of pressure
-   against the law, the transducer method's validity, the ticks without ground force and the
-   heading after the walk.  A foot standing on one pad turns on it when the moment about the
-   normal that the motion needs exceeds this friction times the pad's force.
+4. with ``--torsional`` values: the same walk with the pads' torsional friction set to each,
+   and with ``--stiffer`` factors with the contacts that many times stiffer (the plant's
+   MuJoCo model edited after it is built, so the synergy made for the shipped biped still
+   applies: the synthesis does not depend on the contact), the centre of pressure against the
+   law (and in foot flat), the transducer method's validity, the ticks without ground force
+   and the heading after the walk.  A foot standing on one pad turns on it when the moment
+   about the normal that the motion needs exceeds this friction times the pad's force.
 
-Writes docs/bench/contact.md (or --out).  Usage (about 30 s, and 25 s per torsional value):
+Writes docs/bench/contact.md (or --out).  Usage (about 30 s, and 25 s per variant):
 
     python bench/bench_contact.py [--synergy out/synergy/level/synergy.npz] [--seconds 12]
-        [--torsional 0.005 0.01 0.02 0.05]
+        [--torsional 0.005 0.01 0.02 0.05] [--stiffer 2 5]
 """
 
 import argparse
@@ -106,25 +107,48 @@ def walk(path: str, seconds: float) -> tuple:
             np.array([s[3] for s in steps]))
 
 
-def torsional_sweep(path: str, seconds: float, values) -> list:
-    """Return the table rows of walks with the pads' torsional friction set to ``values``."""
+def contact_sweep(path: str, seconds: float, variants) -> list:
+    """Return the table rows of walks with the plant's contact edited by each of ``variants``.
+
+    ``variants``: (label, edit) pairs; ``edit(model)`` changes the plant's MuJoCo model after
+    it is built (the synergy made for the shipped biped still applies: the synthesis does not
+    depend on the contact).
+    """
     syn = Synergy.load(path)
-    rows = ['| torsional friction m | CoP median, p95 cm | transducer valid | ticks without '
-            'force | heading deg |', '|---|---|---|---|---|']
-    for v in values:
+    h = syn.period / 2
+    rows = ['| contact | CoP median, p95 cm | foot flat (0.3-0.7): x, y outward cm | '
+            'transducer valid | ticks without force | heading deg |',
+            '|---|---|---|---|---|---|']
+    for label, edit in variants:
         bm = BipedModel()
-        bm.model.geom_friction[:, 1] = v      # the pads' and the ground's (MuJoCo takes the max)
+        edit(bm.model)
         res = cl.run(syn, seconds, compensation='transducer', bm=bm)
         sm = cl.summarize(res, settle=2.0)
         ms = measured_support(res['forces'])
         keep = (res['t'] > 2.0) & ms['single']
         valid = np.sum(ms['valid'][keep]) / max(1, keep.sum())
-        shipped = ' (shipped)' if abs(v - bm.params.torsional_friction) < 1e-12 else ''
-        rows.append(f'| {v:g}{shipped} | {100 * sm["cop_err_median_m"]:.2f}, '
-                    f'{100 * sm["cop_err_p95_m"]:.2f} | {100 * valid:.0f} % | '
+        phase = (res['t'] % h) / h
+        d = res['zmp'][:, :2] - res['zmp_ref'][:, :2]
+        flat = keep & (phase >= 0.3) & (phase < 0.8) & np.all(np.isfinite(d), axis=1)
+        out = np.where(ms['stance'] == 0, 1.0, -1.0)
+        rows.append(f'| {label} | {100 * sm["cop_err_median_m"]:.2f}, '
+                    f'{100 * sm["cop_err_p95_m"]:.2f} | {100 * np.median(d[flat, 0]):+.2f}, '
+                    f'{100 * np.median(d[flat, 1] * out[flat]):+.2f} | {100 * valid:.0f} % | '
                     f'{sm["no_force_ticks"]} | {sm["heading_deg"]:+.1f} |')
         print(rows[-1], flush=True)
     return rows
+
+
+def _torsional(v: float):
+    def edit(model):
+        model.geom_friction[:, 1] = v     # the pads' and the ground's (MuJoCo takes the max)
+    return edit
+
+
+def _stiffer(k: float):
+    def edit(model):
+        model.geom_solref[:, 0] /= k      # solref's time constant: k times stiffer contacts
+    return edit
 
 
 def planned(syn: Synergy) -> tuple:
@@ -149,6 +173,8 @@ def main() -> None:
     ap.add_argument('--out', default='docs/bench/contact.md')
     ap.add_argument('--torsional', type=float, nargs='*', default=[],
                     help='also walk with these torsional frictions of the pads (m)')
+    ap.add_argument('--stiffer', type=float, nargs='*', default=[],
+                    help='also walk with the contacts this many times stiffer')
     args = ap.parse_args()
     syn, res, ts, fs, hs, zid = walk(args.synergy, args.seconds)
     t, F = res['t'], res['forces']
@@ -165,6 +191,8 @@ def main() -> None:
              f'`python bench/bench_contact.py --seconds {args.seconds:g}'
              + (' --torsional ' + ' '.join(f'{v:g}' for v in args.torsional)
                 if args.torsional else '')
+             + (' --stiffer ' + ' '.join(f'{v:g}' for v in args.stiffer)
+                if args.stiffer else '')
              + f'` on `{args.synergy}` '
              '(the reference loop, lock-step, 500 Hz, the transducer path; the pads read after '
              'every physics step of 1 ms).', '',
@@ -241,16 +269,22 @@ def main() -> None:
         since = 1e3 * (t[k] - h * np.floor(t[k] / h))
         lines.append(f'| {t[k]:.3f} | {since:.0f} | {names[p]} | {fs[i - 1, p]:.0f}, '
                      f'{fs[i + 1, p]:.0f} | {1e6 * hs[i, p]:+.2f} |')
-    if args.torsional:
-        lines += ['', '## The torsional friction of the pads', '',
+    if args.torsional or args.stiffer:
+        shipped = BipedModel().params.torsional_friction
+        variants = [(f'torsional friction {v:g} m' + (' (shipped)' if v == shipped else ''),
+                     _torsional(v)) for v in args.torsional]
+        variants += [(f'contacts {k:g} times stiffer', _stiffer(k)) for k in args.stiffer]
+        lines += ['', '## The contact of the pads', '',
                   f'The same walk ({args.seconds:g} s, the transducer path) with the pads\' '
                   'torsional friction (config/biped.yaml `contact.torsional_friction`: the '
-                  'largest moment about the normal over the normal force) set to each value; '
-                  'the centre of pressure against the law by measured contact after 2 s '
-                  '(control_loop.summarize), the share of measured single support in which the '
-                  'transducer method is valid, the ticks without ground force, the heading at '
-                  'the end.', '']
-        lines += torsional_sweep(args.synergy, args.seconds, args.torsional)
+                  'largest moment about the normal over the normal force) set to each value, '
+                  'or with the contacts stiffer (solref\'s time constant divided; the shipped '
+                  'torsional friction): the centre of pressure against the law by measured '
+                  'contact after 2 s (control_loop.summarize), its median error in foot flat '
+                  '(the tenths 0.3-0.7 of the half step), the share of measured single support '
+                  'in which the transducer method is valid, the ticks without ground force, the '
+                  'heading at the end.', '']
+        lines += contact_sweep(args.synergy, args.seconds, variants)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text('\n'.join(lines) + '\n')
     print('\n'.join(lines))

@@ -210,7 +210,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
         raise ValueError(f"late_share must be in [0, 1), with rate_loop 'drive', got "
                          f'{late_share}')
     if command_hold not in COMMAND_HOLDS:
-        raise ValueError(f"command_hold must be 'first_order' or 'zero_order', got "
+        raise ValueError(f'command_hold must be one of {", ".join(COMMAND_HOLDS)}, got '
                          f'{command_hold!r}')
     bm = bm if bm is not None else BipedModel()
     syn.check_biped(bm.params, "the reference loop's model")
@@ -271,6 +271,14 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
     rec['margin'] = np.full(N, np.nan)
     rec['late'] = np.zeros(N, dtype=bool)
     rng = np.random.default_rng(seed)
+
+    def command(tt, r=None, dr=None):
+        """Return the servos' command u = phi_j + K_j at ``tt`` (r, dr: the program there)."""
+        if knots is not None:       # as the graph's servos: plain floats, windows' interpolant
+            return knots.command(tt, feedforward)
+        if r is None:
+            r, dr = fg(tt), fg(tt, 1)
+        return r + (ff.equivalent_input(tt, dr, sp, scale) if feedforward else np.zeros(_N8))
     previous = None             # late_share: (demands, rates) of the previous tick
     t_fall = math.nan
     n_done = N
@@ -312,11 +320,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
             path = 'none'
         if estimator is not None:   # the transducers' total against the planned force
             scale = estimator.update(t_abs, float(np.sum(forces)), control_dt)
-        if knots is not None:       # as the graph's servos: plain floats, windows' interpolant
-            u = knots.command(t, feedforward)
-        else:
-            K = ff.equivalent_input(t, dref, sp, scale) if feedforward else np.zeros(_N8)
-            u = ref + K
+        u = command(t, ref, dref)
         ref_fb = ref
         if program_at_reading and sensor_delay > 0.0:   # the error at the reading's time
             ref_fb = fg(t - sensor_delay)
@@ -329,10 +333,7 @@ def run(syn: Synergy, duration: float, control_dt: float = 0.002, feedforward: b
             tq = np.array([valve_demand(kp[j], float(u[j]), float(q[j]), float(dM[j]), limit)
                            for j in range(_N8)])
             if late_share:          # the servos' rates, then the tick drawn late or not
-                u1 = (knots.command(t + control_dt, feedforward) if knots is not None else
-                      fg(t + control_dt) + (ff.equivalent_input(
-                          t + control_dt, fg(t + control_dt, 1), sp, scale)
-                          if feedforward else 0.0))
+                u1 = command(t + control_dt)
                 rates = [demand_rate(kp[j], float(u[j]), float(u1[j]), control_dt,
                                      float(dq[j])) for j in range(_N8)]
                 fresh = (tq, rates)
