@@ -95,3 +95,20 @@ def test_the_checks_catch_a_violation(tmp_path, monkeypatch):
     monkeypatch.setattr(__import__(__name__), 'PKG', tmp_path / 'biped_control')
     got = imports(probe)
     assert 'biped_control.nodes.load_feedforward' in got and 'rclpy' in got
+
+
+def test_the_generators_servos_and_launcher_load_without_mujoco():
+    """The nodes that only pass arrays along, and the launcher, import neither MuJoCo nor scipy.
+
+    Each node runs in its own process in processes mode: the physics engine (about 0.15 s of
+    CPU to import) is loaded only where a block computes with the model (names.py).
+    """
+    import subprocess
+    import sys
+    code = ('import sys\n'
+            'import biped_control.nodes.function_generator, biped_control.nodes.joint_servo\n'
+            'import biped_control.run.launch_graph\n'
+            'print(sorted(m for m in ("mujoco", "scipy") if m in sys.modules))\n')
+    r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == '[]', r.stdout

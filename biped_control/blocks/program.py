@@ -33,7 +33,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..plant.model import COORDS
+from ..names import COORDS
 from .servo import equivalent_input, ServoParams
 from ..synergy_file import Synergy
 

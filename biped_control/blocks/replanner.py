@@ -63,7 +63,7 @@ from typing import Sequence
 import numpy as np
 
 from .compensation import GyroCompensation
-from ..plant.model import COORDS
+from ..names import COORDS
 from .schedule import GaitSchedule
 from ..synergy_file import CONTACT_CODES
 from ..synthesis.replanning import (nearest_parameters, ReturnSchedule, SingularSystemError,

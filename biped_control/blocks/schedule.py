@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from ..synthesis.gait import smoothstep
+from ..blend import smoothstep
 
 
 class GaitSchedule:

@@ -77,6 +77,7 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..names import FEEDBACK_FIELDS  # noqa: F401 (the block's output, named once)
 from ..plant.model import BipedModel, COORDS, SIDES, TRANSDUCERS
 from ..synergy_file import CONTACT_CODES, Synergy
 from ..synthesis.zmp import EXTERNAL_ANGLES, STAR_COORDS, ZmpDynamics
@@ -355,10 +356,6 @@ def acceleration_sensitivities(zd: ZmpDynamics, coords: Sequence[float],
         dM_dcoords=D, dM_dpsi=D @ Binv[:n8, EXTERNAL_ANGLES.index(PSI_ANGLE)],
         dM_dtheta=D[:, COORDS.index('frontal')].copy(), dM_dbeta=D @ Binv[:n8, idx],
         betas=tuple(betas), d_sag=d_sag, d_front=d_front)
-
-
-#: The seven values of the transducer block per tick (the transducer_feedback message's names).
-FEEDBACK_FIELDS = ('M_x', 'M_y', 'dM_x', 'dM_y', 'ddpsi', 'ddtheta', 'all_loaded')
 
 
 def other_sole_offsets(syn: Synergy, bm: BipedModel) -> np.ndarray:

@@ -36,8 +36,8 @@ from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
 from . import intra_process
-from ..plant.model import COORDS
-from ..plant.simulation import TRANSDUCER_ORDER
+from ..names import COORDS
+from ..names import TRANSDUCER_ORDER
 from ..stamps import split_ns, stamp_ns, stamp_seconds, valid_stamp_ns  # noqa: F401
 
 #: The control path (commands, states, feedback): reliable, so that lock-step loses nothing.
@@ -228,7 +228,7 @@ def load_synergy(path: str):
     """
     import numpy as np
 
-    from ..plant.model import COORDS
+    from ..names import COORDS
     from ..synergy_file import Synergy
     try:
         syn = Synergy.load(path)

@@ -59,7 +59,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from ..blocks.compensation import CompensationParams, GyroCompensation
 from ..blocks.program import FunctionGenerators
-from ..plant.model import COORDS
+from ..names import COORDS
 from .common import (BipedNode, check_imu, check_joint_states, count_sequence, load_synergy,
                      ParameterSpec, QOS_CONTROL, run_node, stamp_ns, stamp_seconds,
                      TickJoin, TickSequence, valid_stamp_ns, VALUE_LIMIT)

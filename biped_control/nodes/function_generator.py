@@ -36,7 +36,7 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory
 
-from ..plant.model import COORDS
+from ..names import COORDS
 from . import cdr
 from .common import BipedNode, load_synergy, ParameterSpec, QOS_CONTROL, QOS_PROGRAM, run_node
 from .programs import (grid_start, knots_ns, make_schedule, PROGRAM_PARAMS, ProgramClock,

@@ -52,7 +52,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ..plant.model import COORDS
+from ..names import COORDS
 from ..blocks.program import ProgramWindow
 from ..blocks.servo import demand_rate, valve_demand
 from ..params import load_limits

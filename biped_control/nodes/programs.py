@@ -35,7 +35,7 @@ from sensor_msgs.msg import JointState
 
 from ..blocks.program import drive_servo_params
 from ..blocks.schedule import GaitSchedule
-from ..blocks.transducer import FEEDBACK_FIELDS
+from ..names import FEEDBACK_FIELDS
 from ..stamps import valid_stamp_ns
 from .common import load_synergy, ParameterSpec, QOS_CONTROL
 

@@ -43,18 +43,9 @@ import math
 import mujoco
 import numpy as np
 
+from ..names import (COMPENSATING, COORDS, PROGRAM_JOINTS, ROLL_JOINTS,  # noqa: F401
+                     SIDES, TRANSDUCERS)
 from ..params import BipedParams, load_params
-
-#: The six joints driven by the function generators of Fig. 18 (ankle, knee, hip of each leg).
-PROGRAM_JOINTS = ('l_ankle_pitch', 'l_knee', 'l_hip_pitch',
-                  'r_ankle_pitch', 'r_knee', 'r_hip_pitch')
-#: The compensating coordinates of the upper body: psi (trunk pitch) and theta (frontal tilt).
-COMPENSATING = ('trunk_pitch', 'frontal')
-#: All driven internal coordinates, in the order used by every array in the package.
-COORDS = PROGRAM_JOINTS + COMPENSATING
-ROLL_JOINTS = ('l_hip_roll', 'r_hip_roll', 'l_ankle_roll', 'r_ankle_roll')
-TRANSDUCERS = ('A', 'B', 'C')
-SIDES = ('l', 'r')
 
 _RANGE_KEY = {'ankle_pitch': 'ankle_pitch', 'knee': 'knee', 'hip_pitch': 'hip_pitch'}
 

@@ -60,11 +60,10 @@ import numpy as np
 
 from .model import BipedModel, COORDS, SIDES, TRANSDUCERS
 from ..blocks.servo import PneumaticServo, ServoParams
+from ..names import TRANSDUCER_ORDER  # noqa: F401 (the plant's public name for it)
 from ..synergy_file import CONTACT_NAMES
 from ..synthesis.zmp import ZmpDynamics
 
-#: Order of the six transducer forces: left foot A, B, C, then right foot A, B, C (Fig. 9).
-TRANSDUCER_ORDER = tuple(f'{sd}_{nm}' for sd in SIDES for nm in TRANSDUCERS)
 #: Trunk tilt from the vertical beyond which the biped counts as fallen.
 FALL_TILT = math.radians(45.0)
 

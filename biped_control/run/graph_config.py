@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..blocks.servo import COMMAND_HOLDS
-from ..plant.model import COORDS
+from ..names import COORDS
 from ..params import ConfigError, get, load_yaml
 
 LEG_AND_TRUNK = COORDS   # one function generator and one servo per drive

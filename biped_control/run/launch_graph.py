@@ -36,7 +36,7 @@ import sys
 import time
 
 from .graph_config import check_graph, load_graph_config, node_plan, STALL_TIMEOUT_S
-from ..plant.model import COORDS
+from ..names import COORDS
 from ..params import ConfigError
 from .summary import run_folder, summarize, write_summary
 from ..synergy_file import Synergy

@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from ..plant.model import COORDS
+from ..names import COORDS
 from ..params import ConfigError
 from ..synergy_file import Synergy
 

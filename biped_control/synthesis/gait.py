@@ -66,6 +66,7 @@ from typing import Mapping
 import mujoco
 import numpy as np
 
+from ..blend import smoothstep
 from ..plant.model import BipedModel, PROGRAM_JOINTS
 from ..params import ConfigError, default_config_path, get, load_yaml
 
@@ -210,19 +211,6 @@ def winter_reference(l_thigh: float, l_shank: float) -> dict:
     bob = 0.5 * (z_hip[flat].max() - z_hip[flat].min())
     return {'u': u, 'hip': np.radians(arr[:, 1]), 'knee': np.radians(arr[:, 2]),
             'z_hip': z_hip, 'pelvis_bob': float(bob), 'stance': stance}
-
-
-def smoothstep(x: np.ndarray) -> np.ndarray:
-    """Return the C3 septic step 35x^4 - 84x^5 + 70x^6 - 20x^7 on [0, 1] (clipped outside).
-
-    Its first three derivatives vanish at both ends, so that pieces joined with it are C3 and
-    the Fourier series of the program converges fast (coefficients ~ k^-5).
-    """
-    if isinstance(x, float):            # the integrators' scalar path, without numpy's overhead
-        x = 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
-    else:
-        x = np.clip(x, 0.0, 1.0)
-    return x ** 4 * (35.0 - 84.0 * x + 70.0 * x * x - 20.0 * x ** 3)
 
 
 def bump(x: np.ndarray) -> np.ndarray:
