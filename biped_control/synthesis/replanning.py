@@ -1082,11 +1082,12 @@ def _point_name(S: float, T: float) -> str:
 
 def build_library(bm, S_values: Sequence[float], T_values: Sequence[float], folder,
                   gait: str = 'level', gait_file: str | None = None, opts=None,
-                  quick: bool = True, log=None) -> SynergyLibrary:
+                  quick: bool = True, log=None, y0=None) -> SynergyLibrary:
     """Synthesize a synergy at every (S, T) of a grid into ``folder``; return the library.
 
     Continuation as in ``synthesize.st_map``: T in order, S outward from the value nearest 1,
-    each solve starting from a neighbour's Y0.  Each point is written as
+    each solve starting from a neighbour's Y0; the first from ``y0`` (the Y0 of this gait's
+    nominal synergy, when known; from rest when None).  Each point is written as
     ``folder/S<S>_T<T>/synergy.npz`` with its summary.json (no plots); a point without a
     periodic solution is an ``error`` entry, an implausible one is kept and marked
     (``meta['implausible_because']``).  ``quick``: 100 samples per half period and no
@@ -1100,7 +1101,7 @@ def build_library(bm, S_values: Sequence[float], T_values: Sequence[float], fold
     centre = int(np.argmin([abs(x - 1.0) for x in S_values]))
     order = [centre] + [i for k in range(1, len(S_values))
                         for i in (centre - k, centre + k) if 0 <= i < len(S_values)]
-    pts, y_row = [], None
+    pts, y_row = [], y0
     for T in T_values:
         T = float(T)
         found: dict = {}

@@ -172,19 +172,20 @@ def largest_plausible_S(bm: BipedModel, T: float = 2.0, gait: str = 'level',
 
 
 def st_map(bm: BipedModel, S_values, T_values, gait: str = 'level',
-           gait_file: str | None = None, log=None) -> list:
+           gait_file: str | None = None, log=None, y0=None) -> list:
     """Solve over a grid of (S, T); return one record per point (the analogue of Fig. 10).
 
     Continuation: the T values are taken in order and, for each, the S values outward from
     the one nearest to 1, each solve starting from its neighbour's solution (the first from
-    the nearest S of the previous T).
+    the nearest S of the previous T; the very first from ``y0``, the Y0 of the gait's nominal
+    synergy when known, else from rest).
     """
     out = []
     S_values = [float(x) for x in S_values]
     centre = int(np.argmin([abs(x - 1.0) for x in S_values]))
     order = [centre] + [i for k in range(1, len(S_values))
                         for i in (centre - k, centre + k) if 0 <= i < len(S_values)]
-    y_row = None
+    y_row = y0
     for T in T_values:
         found = {}
         for i in order:
@@ -298,6 +299,7 @@ def main(argv=None) -> int:
         return 2
     status = 0
     index = {}
+    starts = {}                     # the Y0 of each gait solved here: the map's, the library's
     for k in kinds:
         t0 = time.perf_counter()
         try:
@@ -307,6 +309,7 @@ def main(argv=None) -> int:
             index[k] = {'error': str(exc)}
             status = 1
             continue
+        starts[k] = syn.meta['Y0']
         s = write_outputs(syn, prog, bm, args.out / k, not args.no_plots)
         index[k] = {'folder': str(args.out / k), 'S': s['S'], 'T': s['T'], 'J': s['solver']['J']}
         log(f"{k}: S = {s['S']:.2f}, T = {s['T']:.2f} s, J = {s['solver']['J']:.2e} "
@@ -330,7 +333,7 @@ def main(argv=None) -> int:
             print(f'synthesize_gait: fig7: {exc}', file=sys.stderr)
             status = 1
     if args.map:
-        recs = st_map(bm, args.map_S, args.map_T, 'level', args.gaits, log)
+        recs = st_map(bm, args.map_S, args.map_T, 'level', args.gaits, log, starts.get('level'))
         (args.out / 'map').mkdir(parents=True, exist_ok=True)
         (args.out / 'map' / 'map.json').write_text(json.dumps(recs, indent=2))
         if not args.no_plots:
@@ -346,7 +349,8 @@ def main(argv=None) -> int:
         folder = args.out / 'library'
         t0 = time.perf_counter()
         lib = build_library(bm, args.library_S, T_values, folder, args.library_gait,
-                            args.gaits, quick=not args.full, log=log)
+                            args.gaits, quick=not args.full, log=log,
+                            y0=starts.get(args.library_gait))
         try:
             cov = lib.coverage()
         except ValueError as exc:          # no plausible synergy at any grid point
