@@ -48,6 +48,18 @@ def _run(cfg, bag):
     return res, read_run(bag)
 
 
+def test_without_a_bag_path_there_is_no_recorder_to_wait_for(level_file, tmp_path):
+    """run_composed with the graph file's ``bag: true`` but no bag_path walks, without a bag.
+
+    Before, the plant waited for the recorder's subscription, which was never made, and the
+    launcher stopped after stall_timeout saying that the plant waited for the servos.
+    """
+    cfg = _cfg(level_file, tmp_path, duration=0.2, bag=True, stall_timeout=5.0)
+    res = run_composed(cfg, log=lambda *a: None)
+    assert res['ticks'] == 100 and not res['fallen']
+    assert not list(tmp_path.rglob('*.mcap')) and not list(tmp_path.rglob('metadata.yaml'))
+
+
 def test_ten_seconds_upright_and_on_the_program(level_file, tmp_path):
     """10 s of the level gait in lock-step: upright, every drive within 2.5 deg RMS."""
     res, run = _run(_cfg(level_file, tmp_path, duration=10.0), tmp_path / 'bag')

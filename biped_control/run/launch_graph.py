@@ -302,7 +302,11 @@ def _drain(ex, seconds: float) -> None:
 
 
 def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
-    """Run every node in this process under one executor until the plant's duration."""
+    """Run every node in this process under one executor until the plant's duration.
+
+    The recorder runs, and the plant waits for its subscription before the first tick, when
+    ``bag_path`` is given (whatever ``cfg['bag']`` says: without a path there is no bag).
+    """
     import importlib
 
     import rclpy
@@ -315,6 +319,7 @@ def run_composed(cfg: dict, log=print, bag_path: Path | None = None) -> dict:
     from ..nodes.common import make_executor, spin_until
     from ..nodes.recorder import make_recorder
     from ..nodes.scenario import make_scenario
+    cfg = {**cfg, 'bag': bag_path is not None}     # the plan counts the recorder's subscription
     rclpy.init()
     context = rclpy.get_default_context()
     hub = intra_process.enable(context) if cfg.get('intra_process', True) else None
