@@ -29,7 +29,8 @@ push (``nominal``).  Prints one JSON line per run and writes them to --out.  Usa
 
     python bench/bench_replanner.py --library out/synergy/library/index.json
         --push=-30,0 --push=30,0 --at 1.6 [--oracle] [--seconds 8]
-        [--compensation none|gyro|transducer|auto] [--out FILE]
+        [--compensation none|gyro|transducer|auto] [--angles A,B,...]
+        [--hold-steps N] [--out FILE]
 """
 
 import argparse
@@ -47,7 +48,7 @@ from biped_control.synthesis.replanning import SynergyLibrary  # noqa: E402
 
 def walk(synergy: str, seconds: float, push=None, replanner=None, gait_change=None,
          library=(), compensation=None) -> dict:
-    """Run the composed graph once; return fallen, the replanner's record and the wall time."""
+    """Run the composed graph once; return fallen (and when), the replanner's record, wall time."""
     cfg = load_graph_config(None)
     cfg.update(synergy_file=synergy, duration=seconds, bag=False, out='runs',
                push=push, replanner=replanner, gait_change=gait_change,
@@ -57,7 +58,8 @@ def walk(synergy: str, seconds: float, push=None, replanner=None, gait_change=No
     t0 = time.perf_counter()
     res = run_composed(cfg, log=lambda *a: None)
     rec = res.get('replanner') or {}
-    return {'fallen': bool(res['fallen']), 'wall_s': round(time.perf_counter() - t0, 1),
+    return {'fallen': bool(res['fallen']), 'fall_time': res.get('fall_time'),
+            'wall_s': round(time.perf_counter() - t0, 1),
             'commands': [(c['S'], c['T'], round(c['t_switch'], 4)) for c in
                          rec.get('commands', [])],
             'decisions': [(round(d['t'], 3), [round(x, 3) for x in d['p_a']])
@@ -75,7 +77,13 @@ def main(argv=None) -> int:
                     '-30,0 30,0 -70,0; a minus sign needs --push=-30,0)')
     ap.add_argument('--at', type=float, default=1.6, help='push time, s')
     ap.add_argument('--seconds', type=float, default=8.0)
-    ap.add_argument('--threshold', type=float, default=0.02)
+    ap.add_argument('--threshold', type=float, default=None,
+                    help="the replanner's threshold, rad (default: its own, 0.015)")
+    ap.add_argument('--angles', default=None, help="the replanner's angles: comma-separated "
+                    'external angles of the criterion of eqs. 53-57, or "all" (default: its '
+                    "own, the anchor leg's pitch angles)")
+    ap.add_argument('--hold-steps', type=int, default=None, help="the replanner's hold_steps "
+                    '(default: its own)')
     ap.add_argument('--oracle', action='store_true', help='also the oracle (slow: one walk '
                     'per library synergy and push)')
     ap.add_argument('--compensation', default=None,
@@ -85,7 +93,13 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     comp = {'compensation': a.compensation}
     a.push = a.push or ['-30,0', '30,0', '-70,0']
-    rep = {'library': a.library, 'threshold': a.threshold}
+    rep = {'library': a.library}
+    if a.threshold is not None:
+        rep['threshold'] = a.threshold
+    if a.angles is not None:
+        rep['angles'] = '' if a.angles == 'all' else a.angles
+    if a.hold_steps is not None:
+        rep['hold_steps'] = a.hold_steps
     lib = SynergyLibrary.from_index(a.library)
     rows = []
 

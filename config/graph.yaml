@@ -52,10 +52,11 @@ graph:
                             # generator switches at the next step boundary after t
   replanner: null           # the synergy_replanner (eqs. 40-67): a new ideal synergy for a large
                             # deviation and the return to this (S, T) by eq. 45, e.g.
-                            # {library: out/synergy/library/index.json, threshold: 0.02}
+                            # {library: out/synergy/library/index.json, threshold: 0.015}
                             # (synthesize_gait --library writes it; threshold: RMS rad of the
                             # external angles' deviation; also margin_threshold, window,
-                            # min_samples, return_steps, hold_steps, lead, c0, c1: the node's
-                            # parameters); every gait follower then holds the library's
-                            # synergies. Measured: it does not save this biped from a push
-                            # (docs/bench/replanner.md)
+                            # min_samples, return_steps, hold_steps, lead, c0, c1, angles:
+                            # the node's parameters); every gait follower then holds the
+                            # library's synergies. Measured: it saves backward pushes of
+                            # 55-60 N at 1.6 s that the compensation alone does not, not
+                            # forward ones (docs/bench/replanner.md)

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The synergy_replanner in the composed graph of Fig. 18: a push, the excursion, the return.
+"""The synergy_replanner in the composed graph of Fig. 18: a push it saves, the return.
 
 (Split from test_graph.py, whose helpers it uses: its library fixture synthesizes three gaits.)
 """
@@ -27,23 +27,30 @@ from test_graph import _cfg, _step_boundary_after
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
+#: A push backwards on the trunk at 1.6 s that the compensating moments alone do not absorb
+#: on the shipped path (compensation: transducer): the biped falls at about 5.9 s.
+PUSH = {'t': 1.6, 'body': 'trunk', 'force': [-60.0, 0.0, 0.0]}
+
 
 @pytest.fixture(scope='module')
 def replanner_library(level_synergies, tmp_path_factory):
-    """Return the index of a 2 x 2 library: S = 1, 1.05 by T = T0, 1.05 T0 about the nominal.
+    """Return the index of a cross of synergies about the nominal (S, T) = (1, T0).
 
-    The nominal itself (the session's S = 1) and three quick syntheses from its initial state
-    (``synthesize_gait ... quick=True``, as ``synthesize_gait --library`` makes them).
+    S = 0.9 and 1.1 at T0, T = 0.9 T0 and 1.1 T0 at S = 1: the neighbours the family of
+    eq. 52 takes its B_S and B_T from by central differences.  The nominal and S = 0.9 are
+    the session's (conftest.level_synergies); three quick syntheses from the nominal's initial
+    state (``synthesize_gait ... quick=True``, as ``synthesize_gait --library`` makes them).
     """
     from biped_control.plant.model import BipedModel
     from biped_control.synthesis.replanning import LibraryPoint, SynergyLibrary
     from biped_control.synthesis.synthesize import synthesize_gait
     bm = BipedModel()
     nominal = Synergy.load(level_synergies[1.0])
-    T0, T1 = nominal.period, round(1.05 * nominal.period, 4)
+    T0 = nominal.period
     folder = tmp_path_factory.mktemp('replanner_library')
-    pts = [LibraryPoint(1.0, T0, Path(level_synergies[1.0]), True)]
-    for S, T in ((1.05, T0), (1.0, T1), (1.05, T1)):
+    pts = [LibraryPoint(1.0, T0, Path(level_synergies[1.0]), True),
+           LibraryPoint(0.9, T0, Path(level_synergies[0.9]), True)]
+    for S, T in ((1.1, T0), (1.0, round(0.9 * T0, 4)), (1.0, round(1.1 * T0, 4))):
         syn, _ = synthesize_gait(bm, 'level', S, T, y0=nominal.meta['Y0'], quick=True)
         path = folder / f'S{S:.3f}_T{T:.4f}.npz'
         syn.save(path)
@@ -52,38 +59,39 @@ def replanner_library(level_synergies, tmp_path_factory):
     return folder / 'index.json'
 
 
-def test_the_replanner_reacts_to_a_push_and_returns(level_file, replanner_library, tmp_path):
-    """A backward push: the replanner moves S and T (eqs. 53-57) and brings them back (eq. 45).
+def test_the_replanner_saves_a_push_the_compensation_alone_does_not(
+        level_file, replanner_library, tmp_path):
+    """A backward push of 60 N: alone the biped falls; the replanner moves S, T and returns.
 
-    A 30 N push backwards on the trunk at 1.6 s makes the external synergy deviate by more
-    than the threshold (0.02 rad RMS) in the second single support after it; the replanner
-    asks for a longer, slower step (eqs. 53-57: S 1.06, T 1.02 T0), chooses the nearest
-    member of the library, (S, T) = (1.05, T0), switches every
-    follower to it at the next step boundary and returns to (1, T0) along eq. 45 (return
-    steps 4), all through stamped gait commands.  The biped is upright through the excursion
-    and the return.  What the measurement says beyond this run (docs/bench/replanner.md):
-    with the replanner this biped falls about 2 s after the return, where the compensating
-    moments alone keep it walking; no push was found that the replanner saves.
+    The shipped graph (compensating moments on the transducer path) falls at about 5.9 s
+    after the push.  With the replanner (its defaults: the criterion of eqs. 53-57 over the
+    anchor leg's pitch angles, threshold 0.015 rad, hold 8 steps) the external synergy's
+    deviation passes the threshold in the first single support after the push; eqs. 53-57
+    ask for a shorter step (p^A about (0.94, 1.02 T0)), the generators switch to the library's
+    (0.9, T0) at the next step boundary and come back to (1, T0) along eq. 45, all through
+    stamped gait commands; the biped walks the 15 s.  What the measurement says beyond this
+    run (which pushes, which phases, forward pushes): docs/bench/replanner.md.
     """
     from biped_control.synthesis.replanning import SynergyLibrary
     lib = SynergyLibrary.from_index(replanner_library)
-    assert lib.coverage().complete
-    cfg = _cfg(level_file, tmp_path, duration=4.6, bag=False,
-               push={'t': 1.6, 'body': 'trunk', 'force': [-30.0, 0.0, 0.0]},
-               replanner={'library': str(replanner_library), 'threshold': 0.02})
+    assert len(lib.coverage().available) == 5            # a cross, not a full grid
+    alone = run_composed(_cfg(level_file, tmp_path / 'alone', duration=7.0, bag=False,
+                              push=PUSH), log=lambda *a: None)
+    assert alone['fallen'] and 3.0 < alone['fall_time'] < 7.0, alone['fall_time']
+    cfg = _cfg(level_file, tmp_path / 'replanner', duration=15.0, bag=False, push=PUSH,
+               replanner={'library': str(replanner_library)})
     res = run_composed(cfg, log=lambda *a: None)
-    assert not res['fallen']
+    assert not res['fallen'] and res['fall_time'] is None and res['ticks'] == 7500
     rec = res['replanner']
     assert rec['counters']['rejected_messages'] == 0 and rec['counters']['late_commands'] == 0
-    assert rec['coverage']['available'] == 4
+    assert rec['coverage']['available'] == 5
     cmds = rec['commands']
     T0 = Synergy.load(level_file).period
     moved = [(c['S'], c['T']) for c in cmds[:-1]]
-    assert moved and all((S, T) != (1.0, T0) for S, T in moved)
-    assert any(S != 1.0 for S, _ in moved)
+    assert moved and all(S < 1.0 for S, _ in moved), moved           # a shorter step
     assert (cmds[-1]['S'], cmds[-1]['T']) == (1.0, T0) and cmds[-1]['lambda'] > 0
-    dec = rec['decisions'][-1]
-    assert dec['p_a'][0] > 1.0 and dec['p_a'][1] > T0            # eqs. 53-57: longer, slower
+    dec = rec['decisions'][0]
+    assert 1.6 < dec['t'] < cmds[0]['t_switch'] and dec['p_a'][0] < 1.0
     # each command sent ahead of its stamp, each switch at a step boundary after it
     for c in cmds:
         assert c['sent'] < c['stamp'] < c['t_switch']
@@ -92,7 +100,7 @@ def test_the_replanner_reacts_to_a_push_and_returns(level_file, replanner_librar
     assert cmds[0]['t_switch'] == pytest.approx(_step_boundary_after(cmds[0]['stamp'],
                                                                      level_file))
     # every follower (8 generators, the feedforward, the transducer block, the compensator)
-    # made the last switch, back to the nominal, before the end of the run
+    # made the last switch, back to the nominal, long before the end of the run
     assert len(res['switch_times']) == 11
     assert all(t == pytest.approx(cmds[-1]['t_switch']) for t in res['switch_times'].values())
-    assert cmds[-1]['t_switch'] + T0 / 2 < 4.6
+    assert cmds[-1]['t_switch'] < 5.0

@@ -31,11 +31,12 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import Imu, JointState
 
-from biped_control.blocks.replanner import Replanner, ReplannerParams
+from biped_control.blocks.replanner import Replanner, ReplannerParams, STANCE_LEG_ANGLES
 from biped_control.blocks.schedule import GaitSchedule
 from biped_control.plant.model import COORDS
 from biped_control.synergy_file import CONTACT_CODES
 from biped_control.synthesis import replanning as rp
+from biped_control.synthesis.zmp import EXTERNAL_ANGLES
 
 GRID_S = (0.9, 1.0, 1.1)
 GRID_T = (0.9, 1.0, 1.1)
@@ -120,6 +121,11 @@ def test_the_decision_is_the_measured_member(library, target):
     p_lin = block.fit(relinearize=0)
     t, tg, beta, dbeta = block.window()
     fam = block.families[NOMINAL].at(tg)     # the first half step: tg from its heel strike
+    # over the block's angles (ReplannerParams.angles: the anchor leg's pitch by default)
+    names = block.p.fit_angles()
+    assert names == STANCE_LEG_ANGLES
+    cols = [EXTERNAL_ANGLES.index(a) for a in names]
+    fam, beta, dbeta = fam.angle_subset(names), beta[:, cols], dbeta[:, cols]
     from test_replanning import _grid_search
     best, res = _grid_search(lambda p: fam.criterion(p, beta, dbeta, block.p.c0, block.p.c1),
                              NOMINAL, 0.3, n=41, levels=4)
@@ -177,9 +183,9 @@ def test_the_return_to_nominal_by_eq45(library):
         assert b.t_switch > a.t_switch
         assert b.stamp > a.t_switch                # stamped after the switch before it
     assert block.current(6.0) == NOMINAL and block.lam(6.0) == 1.0 and not block.plan
-    # then hold_steps (2) steps without a trigger, whatever the deviation
+    # then hold_steps (8 by default) steps without a trigger, whatever the deviation
     end = sent[-1].t_switch + 0.5
-    assert block.hold_until == pytest.approx(end + 2 * 0.5, abs=0.003)
+    assert block.hold_until == pytest.approx(end + block.p.hold_steps * 0.5, abs=0.003)
     assert block.lam(sent[0].t_switch + 0.01) == 0.0
     assert block.counters['commands'] == len(dedup) and block.counters['late_commands'] == 0
 
@@ -249,7 +255,8 @@ def test_node_sends_the_plan_and_counts_bad_messages(library, rclpy_context, spi
         Parameter('synergy_file', value=str(files[NOMINAL])),
         Parameter('library', value=str(folder / 'index.json')),
         Parameter('threshold', value=0.01), Parameter('return_steps', value=2),
-        Parameter('min_samples', value=40)])
+        Parameter('min_samples', value=40),
+        Parameter('angles', value='')])     # all ten angles: the fake motion is in the family
     probe = Node('probe', context=rclpy_context)
     states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
     imu = probe.create_publisher(Imu, 'imu', QOS_CONTROL)

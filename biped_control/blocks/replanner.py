@@ -66,6 +66,7 @@ from .compensation import GyroCompensation
 from ..names import COORDS
 from .schedule import GaitSchedule
 from ..synergy_file import CONTACT_CODES
+from ..synthesis.zmp import EXTERNAL_ANGLES
 from ..synthesis.replanning import (nearest_parameters, ReturnSchedule, SingularSystemError,
                                     SynergyLibrary)
 
@@ -85,23 +86,35 @@ def _st(syn) -> tuple:
     return float(syn.meta['S']), float(syn.meta['T'])
 
 
+#: The external angles of the default criterion of eqs. 41-42, 53-57: the anchor leg's pitch.
+STANCE_LEG_ANGLES = ('anchor_foot_pitch', 'anchor_shank_pitch', 'anchor_thigh_pitch')
+
+
 @dataclass(frozen=True)
 class ReplannerParams:
     """The replanning block's settings (the synergy_replanner node's parameters).
 
     ``threshold``: RMS of beta - beta* over the window (rad) that triggers a replanning (0:
-    no deviation trigger; the shipped level gait stays below 0.013 rad, the default 0.02 is
-    above it: docs/bench/replanner.md); ``margin_threshold``: a stability margin below it
+    no deviation trigger; the shipped level gait stays below 0.0105 rad, the default 0.015 is
+    above it and fires in the first single support after a backward push of 50-80 N:
+    docs/bench/replanner.md); ``margin_threshold``: a stability margin below it
     triggers (0: off); ``window``: s of flat single support the RMS and eqs. 53-57 use;
     ``min_samples``: the fewest samples of a window; ``return_steps``: eq. 45's lambda goes
     from 0 to 1 over this many steps; ``lead``: s a gait_command is sent ahead of its stamp;
     ``c0``, ``c1``: eq. 41's weights of the angle and rate deviations; ``margin_age``: s a
     margin reading stays valid; ``hold_steps``: steps after a return to p° during which
     nothing triggers (the rest of the same deviation would otherwise restart the excursion
-    the return just ended).
+    the return just ended; 8: a second excursion after the return made a rescued walk fall);
+    ``angles``: comma-separated external angles (of ``synthesis.zmp.EXTERNAL_ANGLES``) the
+    sums of eqs. 41-42 run over (empty: all ten; the trigger's RMS always takes all ten).
+    The default, :data:`STANCE_LEG_ANGLES`, is the anchor leg's three pitch angles: eq. 46's
+    S and T describe the legs (the lower part); with all ten, the trunk's lean after a
+    backward push reads as a longer step (in this family a longer step has a more upright
+    trunk) and the replanner lengthened the step where a shorter one saves the walk
+    (docs/bench/replanner.md, docs/equations.md).
     """
 
-    threshold: float = 0.02
+    threshold: float = 0.015
     margin_threshold: float = 0.0
     window: float = 0.1
     min_samples: int = 10
@@ -110,7 +123,8 @@ class ReplannerParams:
     c0: float = 1.0
     c1: float = 0.1
     margin_age: float = 0.1
-    hold_steps: int = 2
+    hold_steps: int = 8
+    angles: str = ','.join(STANCE_LEG_ANGLES)
 
     def __post_init__(self):
         """Check the values."""
@@ -127,6 +141,13 @@ class ReplannerParams:
                              f'{self.min_samples}, {self.return_steps}')
         if self.c0 == 0 and self.c1 == 0:
             raise ValueError('c0 and c1 must not both be zero (eq. 41)')
+        bad = [a for a in self.fit_angles() if a not in EXTERNAL_ANGLES]
+        if bad:
+            raise ValueError(f'angles: unknown external angles {bad} (of {EXTERNAL_ANGLES})')
+
+    def fit_angles(self) -> tuple:
+        """Return the external angles of eqs. 53-57's criterion (``angles``; empty: all)."""
+        return tuple(a.strip() for a in self.angles.split(',') if a.strip())
 
 
 @dataclass
@@ -338,6 +359,10 @@ class Replanner:
         half = np.floor(tg / (syn.period / 2) + 1e-9)
         tau = tg - half * syn.period / 2              # from the half step's heel strike
         q = self.lib.nearest(*_st(syn))
+        names = self.p.fit_angles()
+        if names:
+            cols = [EXTERNAL_ANGLES.index(a) for a in names]
+            beta, dbeta = beta[:, cols], dbeta[:, cols]
         p = None
         for _ in range(1 + relinearize):
             fam = self.families.get(_key(q.S, q.T))
@@ -347,6 +372,8 @@ class Replanner:
                 raise KeyError(f'no family about S = {q.S:g}, T = {q.T:g}: '
                                + self.family_errors.get(_key(q.S, q.T), 'not in the library'))
             famw = fam.at(tau + half * fam.period / 2)
+            if names:
+                famw = famw.angle_subset(names)
             p = nearest_parameters(famw, beta, dbeta, self.p.c0, self.p.c1)
             if not np.all(np.isfinite(p)):
                 break

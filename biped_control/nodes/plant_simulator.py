@@ -229,6 +229,7 @@ class PlantSimulator(BipedNode):
         self.started = False                        # a full command set has arrived
         self.finished = False
         self.fell = False
+        self.fall_time = None           # s: the sim time of the first fallen tick
         self.unstable = None                        # why the simulation became unstable
         self.interference = None                    # who else publishes joint_commands
         self.answered: dict[str, float] = {}        # lockstep: the commands of the last step
@@ -404,6 +405,7 @@ class PlantSimulator(BipedNode):
         self.tick += 1
         if not self.fell and self.plant.fallen():
             self.fell = True
+            self.fall_time = self.sim_time
             self.get_logger().warning(f'the biped has fallen at t = {self.sim_time:.3f} s '
                                       '(pelvis low or trunk tilted over 45 deg); '
                                       'still stepping')
@@ -508,6 +510,7 @@ class PlantSimulator(BipedNode):
         w = self.stepping_wall_s()
         return {'ticks': self.tick, 'sim_time': self.sim_time, 'wall_s': w,
                 'real_time_factor': self.sim_time / w if w else None, 'fallen': bool(self.fell),
+                'fall_time': self.fall_time,
                 'tick_latency_s': self.latency_percentiles(),
                 'pushes': [{'t': t, 'body': b, 'force': f} for t, b, f in self.push_log],
                 'rejected_messages': self.counters['rejected_messages'],

@@ -85,6 +85,8 @@ PARAMS = (
                   'stamp', lo=0.002, hi=1.0),
     ParameterSpec('c0', _D.c0, 'eq. 41 weight of the angle deviation', lo=0.0, hi=1e6),
     ParameterSpec('c1', _D.c1, 'eq. 41 weight of the rate deviation (s)', lo=0.0, hi=1e6),
+    ParameterSpec('angles', _D.angles, 'comma-separated external angles the criterion of eqs. '
+                  '53-57 sums over (empty: all)', read_only=True),
     ParameterSpec('enabled', True, 'send gait commands (false: watch and report only)'),
 )
 
@@ -162,7 +164,7 @@ class SynergyReplanner(BipedNode):
         return ReplannerParams(threshold=p['threshold'], margin_threshold=p['margin_threshold'],
                                window=p['window'], min_samples=p['min_samples'],
                                return_steps=p['return_steps'], lead=p['lead'], c0=p['c0'],
-                               c1=p['c1'], hold_steps=p['hold_steps'])
+                               c1=p['c1'], hold_steps=p['hold_steps'], angles=p['angles'])
 
     def _on_set(self, params):
         """Apply a change of the run-time parameters to the block too."""

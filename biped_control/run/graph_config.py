@@ -139,7 +139,7 @@ REPLANNER_KEYS = {'library': ('str', None, None), 'threshold': ('float', 0.0, 10
                   'min_samples': ('int', 2, 10000), 'return_steps': ('int', 1, 100),
                   'hold_steps': ('int', 0, 1000),
                   'lead': ('float', 0.002, 1.0), 'c0': ('float', 0.0, 1e6),
-                  'c1': ('float', 0.0, 1e6)}
+                  'c1': ('float', 0.0, 1e6), 'angles': ('str', None, None)}
 
 
 def _replanner(g: dict) -> dict | None:
