@@ -307,3 +307,12 @@ def test_node_sends_the_plan_and_counts_bad_messages(library, rclpy_context, spi
     rec = node.record()
     assert rec['decisions'][0]['p_a'][0] == pytest.approx(0.9, abs=0.03)
     assert rec['coverage']['available'] == 9
+
+
+def test_the_criterion_angles_are_checked():
+    """``angles`` names external angles (eq. 25); an unknown one is a ValueError naming it."""
+    assert ReplannerParams().fit_angles() == STANCE_LEG_ANGLES
+    assert ReplannerParams(angles='').fit_angles() == ()
+    assert ReplannerParams(angles=' anchor_foot_pitch, ').fit_angles() == ('anchor_foot_pitch',)
+    with pytest.raises(ValueError, match='anchor_toe_pitch'):
+        ReplannerParams(angles='anchor_foot_pitch,anchor_toe_pitch')
