@@ -241,8 +241,13 @@ def _state(syn, t):
 
 
 @pytest.mark.ros
-def test_node_sends_the_plan_and_counts_bad_messages(library, rclpy_context, spin_until):
-    """The node: the commands of the decision on the wire, bad messages counted."""
+def test_node_sends_the_plan_and_counts_bad_messages(library, rclpy_context, spin_until,
+                                                     tmp_path):
+    """The node: the commands of the decision on the wire, bad messages counted, its record.
+
+    The record (what launch_graph's summary carries) is also written to ``result_file`` when
+    the node ends, as launch_graph sets it in processes mode.
+    """
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -256,7 +261,8 @@ def test_node_sends_the_plan_and_counts_bad_messages(library, rclpy_context, spi
         Parameter('library', value=str(folder / 'index.json')),
         Parameter('threshold', value=0.01), Parameter('return_steps', value=2),
         Parameter('min_samples', value=40),
-        Parameter('angles', value='')])     # all ten angles: the fake motion is in the family
+        Parameter('angles', value=''),      # all ten angles: the fake motion is in the family
+        Parameter('result_file', value=str(tmp_path / 'replanner_result.json'))])
     probe = Node('probe', context=rclpy_context)
     states = probe.create_publisher(JointState, 'joint_states', QOS_CONTROL)
     imu = probe.create_publisher(Imu, 'imu', QOS_CONTROL)
@@ -305,6 +311,9 @@ def test_node_sends_the_plan_and_counts_bad_messages(library, rclpy_context, spi
         assert c[k] == 1, (k, c)
     assert node.block.counters['decisions'] == 1 and c['own_commands'] >= 1
     rec = node.record()
+    import json
+    assert json.loads((tmp_path / 'replanner_result.json').read_text()) == \
+        json.loads(json.dumps(rec))
     assert rec['decisions'][0]['p_a'][0] == pytest.approx(0.9, abs=0.03)
     assert rec['coverage']['available'] == 9
 

@@ -45,6 +45,7 @@ coverage and the counters.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from geometry_msgs.msg import Vector3Stamped
@@ -88,6 +89,9 @@ PARAMS = (
     ParameterSpec('angles', _D.angles, 'comma-separated external angles the criterion of eqs. '
                   '53-57 sums over (empty: all)', read_only=True),
     ParameterSpec('enabled', True, 'send gait commands (false: watch and report only)'),
+    ParameterSpec('result_file', '', 'write the record (decisions, commands, counters) to '
+                  'this JSON file when the node ends; empty: none (launch_graph sets it in '
+                  'processes mode)', read_only=True),
 )
 
 
@@ -261,6 +265,16 @@ class SynergyReplanner(BipedNode):
                 'coverage': {'S_range': list(self.coverage.S_range),
                              'T_range': list(self.coverage.T_range),
                              'available': len(self.coverage.available)}}
+
+    def destroy_node(self) -> None:
+        """Write the record to ``result_file`` (if set), then destroy the node."""
+        path = self.p.get('result_file') if hasattr(self, 'block') else None
+        if path:
+            try:
+                Path(path).write_text(json.dumps(self.record(), indent=2))
+            except OSError as exc:
+                self.get_logger().error(f'result_file {path}: {exc}')
+        super().destroy_node()
 
     def _diagnostics(self) -> None:
         t = self.newest_ns / 1e9 if self.newest_ns is not None else 0.0

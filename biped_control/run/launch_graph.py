@@ -44,6 +44,8 @@ from ..synergy_file import Synergy
 #: Wall time (s) the graph may take to its plant's first tick (or four stall_timeouts, if
 #: longer): 18 processes take 10 s to start on 2 busy cores.
 STARTUP_S = 60.0
+#: In processes mode the synergy_replanner writes its record here, beside the plant's result.
+REPLANNER_RESULT = 'replanner_result.json'
 
 
 def _ros_value(v) -> str:
@@ -147,7 +149,11 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
             procs.append((name, subprocess.Popen(cmd, env=env, start_new_session=True,
                                                  preexec_fn=before_exec)))
 
+        rep_file = None if result_file is None else \
+            Path(result_file).with_name(REPLANNER_RESULT)
         for mod, _, name, params in plan[1:]:
+            if mod == 'synergy_replanner' and rep_file is not None:
+                params = {**params, 'result_file': str(rep_file)}
             start(mod, name, params)
         # the plant last, once a gait command has reached every follower: the run then does
         # not depend on how long discovery took (the push is gated by the plant itself)
@@ -238,6 +244,12 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                     res['reason'] = plant['unstable'] or plant['interference']
             except (OSError, ValueError) as exc:
                 res['reason'] = f"{res.get('reason', '')}; unreadable plant result ({exc})"
+        rep_file = None if result_file is None else Path(result_file).with_name(REPLANNER_RESULT)
+        if rep_file is not None and rep_file.exists():
+            try:                          # what the replanner did (composed: its record)
+                res['replanner'] = json.loads(rep_file.read_text())
+            except (OSError, ValueError) as exc:
+                res['reason'] = f"{res.get('reason', '')}; unreadable replanner result ({exc})"
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
