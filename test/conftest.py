@@ -98,8 +98,8 @@ LONGEST_FIRST = (
     'test_synthesize_cli.py',           # 35 s
     'test_graph_processes.py',          # 43 s (and more than one core: its node processes)
     'test_control_loop.py',             # 33 s (the 60 s walk)
+    'test_graph_replanner.py',          # 35 s (4 quick syntheses, walks of 7 and 15 s)
     'test_graph.py',                    # 28 s
-    'test_graph_replanner.py',          # 20 s
     'test_node_stability_monitor.py',   # 12 s
     'test_biometric.py',                # 10 s
     'test_graph_margins.py',            # 10 s
