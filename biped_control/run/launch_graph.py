@@ -97,7 +97,9 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
     """Start one process per node; stop all on Ctrl-C or when one dies; return the result.
 
     The launcher itself runs the scenario node (and the recorder, with ``bag_path``); the plant
-    writes its tick count, sim and wall time to ``result_file`` when it reaches the duration.
+    writes its tick count, sim and wall time to ``result_file`` when it reaches the duration,
+    the synergy_replanner (if any) its record to :data:`REPLANNER_RESULT` beside it when it
+    ends (the result's ``replanner``, as in composed mode).
     ``status`` in the result: 0 upright at the end, 1 fallen or a node died, 130 interrupted.
     With ``background_nice`` n > 0 the processes of :data:`AHEAD_OF_THE_TICK` run at niceness
     +n, in real time those of :data:`BESIDE_THE_TICK` at +n/2 (:func:`niceness`), and, with
@@ -110,6 +112,9 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
     from rclpy.executors import ExternalShutdownException
 
     from ..nodes.common import make_executor
+    rep_file = None if result_file is None else Path(result_file).with_name(REPLANNER_RESULT)
+    if rep_file is not None:
+        rep_file.unlink(missing_ok=True)          # not an earlier run's record
     from ..nodes.plant_simulator import INTERFERENCE_STATUS, UNSTABLE_STATUS
     from ..nodes.recorder import make_recorder
     from ..nodes.scenario import make_scenario
@@ -149,8 +154,6 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
             procs.append((name, subprocess.Popen(cmd, env=env, start_new_session=True,
                                                  preexec_fn=before_exec)))
 
-        rep_file = None if result_file is None else \
-            Path(result_file).with_name(REPLANNER_RESULT)
         for mod, _, name, params in plan[1:]:
             if mod == 'synergy_replanner' and rep_file is not None:
                 params = {**params, 'result_file': str(rep_file)}
@@ -244,7 +247,6 @@ def run_processes(cfg: dict, log=print, bag_path: Path | None = None,
                     res['reason'] = plant['unstable'] or plant['interference']
             except (OSError, ValueError) as exc:
                 res['reason'] = f"{res.get('reason', '')}; unreadable plant result ({exc})"
-        rep_file = None if result_file is None else Path(result_file).with_name(REPLANNER_RESULT)
         if rep_file is not None and rep_file.exists():
             try:                          # what the replanner did (composed: its record)
                 res['replanner'] = json.loads(rep_file.read_text())
