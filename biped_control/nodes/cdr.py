@@ -298,13 +298,14 @@ def _strings_bytes(v: tuple, seq: bool, start: int) -> tuple[bytes, int]:
     parts = []
     pos = start
     if seq:
-        pos = _string_list_head(parts, pos, len(v))
+        pos = _sequence_head(parts, pos, len(v))
     for x in v:
         pos = _string_write(x, parts, pos)
     return b''.join(parts), pos - start
 
 
-def _string_list_head(parts, pos, m):
+def _sequence_head(parts, pos: int, m: int) -> int:
+    """Append the uint32 length ``m`` of a sequence (aligned to 4) at ``pos``; return the end."""
     pad = -pos % 4
     parts.append(_ZEROS[pad] + _U32.pack(m))
     return pos + pad + 4
@@ -346,9 +347,7 @@ def _field_writer(t):
         def basic(v, parts, pos):
             m = len(v)
             if seq:
-                pad = -pos % 4
-                parts.append(_ZEROS[pad] + _U32.pack(m) if pad else _U32.pack(m))
-                pos += pad + 4
+                pos = _sequence_head(parts, pos, m)
             if m:
                 pad = -pos % n
                 if pad:
@@ -363,9 +362,7 @@ def _field_writer(t):
 
     def items(v, parts, pos):
         if seq:
-            pad = -pos % 4
-            parts.append(_ZEROS[pad] + _U32.pack(len(v)) if pad else _U32.pack(len(v)))
-            pos += pad + 4
+            pos = _sequence_head(parts, pos, len(v))
         for x in v:
             pos = item(x, parts, pos)
         return pos
