@@ -29,6 +29,9 @@ synergy with the transducer path, Plant.step wrapped to read the pads after ever
    after, and the height of its sphere above the ground at the tick (MuJoCo's geom distance).
 
 4. with ``--torsional`` values: the same walk with the pads' torsional friction set to each,
+   with ``--cones`` CONE:IMPRATIO pairs with MuJoCo's friction cone and the ratio of the
+   friction constraints' impedance to the normal one's set to each (a soft friction
+   constraint lets a loaded pad creep along the ground; the slip column measures it),
    and with ``--stiffer`` factors with the contacts that many times stiffer (the plant's
    MuJoCo model edited after it is built, so the synergy made for the shipped biped still
    applies: the synthesis does not depend on the contact), the centre of pressure against the
@@ -40,6 +43,7 @@ Writes docs/bench/contact.md (or --out).  Usage (about 30 s, and 25 s per varian
 
     python bench/bench_contact.py [--synergy out/synergy/level/synergy.npz] [--seconds 12]
         [--torsional 0.005 0.01 0.02 0.05] [--stiffer 2 5]
+        [--cones pyramidal:1 elliptic:1 elliptic:3 elliptic:10]
 """
 
 import argparse
@@ -112,17 +116,32 @@ def contact_sweep(path: str, seconds: float, variants) -> list:
 
     ``variants``: (label, edit) pairs; ``edit(model)`` changes the plant's MuJoCo model after
     it is built (the synergy made for the shipped biped still applies: the synthesis does not
-    depend on the contact).
+    depend on the contact).  The slip column: the horizontal speed of the ground point of every
+    pad carrying more than 50 N, at every physics step after 2 s (Plant.contact_slip).
     """
     syn = Synergy.load(path)
     h = syn.period / 2
     rows = ['| contact | CoP median, p95 cm | foot flat (0.3-0.7): x, y outward cm | '
-            'transducer valid | ticks without force | heading deg |',
-            '|---|---|---|---|---|---|']
+            'transducer valid | ticks without force | heading deg | loaded pads\' slip: '
+            'median, p95 mm/s |',
+            '|---|---|---|---|---|---|---|']
+    step = simulation.Plant.step
     for label, edit in variants:
         bm = BipedModel()
         edit(bm.model)
-        res = cl.run(syn, seconds, compensation='transducer', bm=bm)
+        slip = []
+
+        def recording(self, torques, n_substeps=1):
+            for _ in range(int(n_substeps)):
+                step(self, torques, 1)
+                if self.data.time > 2.0:
+                    v = self.contact_slip()
+                    slip.extend(v[self.transducer_forces() > 50.0])
+        simulation.Plant.step = recording
+        try:
+            res = cl.run(syn, seconds, compensation='transducer', bm=bm)
+        finally:
+            simulation.Plant.step = step
         sm = cl.summarize(res, settle=2.0)
         ms = measured_support(res['forces'])
         keep = (res['t'] > 2.0) & ms['single']
@@ -134,7 +153,8 @@ def contact_sweep(path: str, seconds: float, variants) -> list:
         rows.append(f'| {label} | {100 * sm["cop_err_median_m"]:.2f}, '
                     f'{100 * sm["cop_err_p95_m"]:.2f} | {100 * np.median(d[flat, 0]):+.2f}, '
                     f'{100 * np.median(d[flat, 1] * out[flat]):+.2f} | {100 * valid:.0f} % | '
-                    f'{sm["no_force_ticks"]} | {sm["heading_deg"]:+.1f} |')
+                    f'{sm["no_force_ticks"]} | {sm["heading_deg"]:+.1f} | '
+                    f'{1e3 * np.median(slip):.2f}, {1e3 * np.percentile(slip, 95):.1f} |')
         print(rows[-1], flush=True)
     return rows
 
@@ -142,6 +162,19 @@ def contact_sweep(path: str, seconds: float, variants) -> list:
 def _torsional(v: float):
     def edit(model):
         model.geom_friction[:, 1] = v     # the pads' and the ground's (MuJoCo takes the max)
+    return edit
+
+
+def _cone(spec: str):
+    """Return the edit setting MuJoCo's friction cone and impratio from 'CONE:IMPRATIO'."""
+    import mujoco
+    cone, ratio = spec.split(':')
+    kind = {'elliptic': mujoco.mjtCone.mjCONE_ELLIPTIC,
+            'pyramidal': mujoco.mjtCone.mjCONE_PYRAMIDAL}[cone]
+
+    def edit(model):
+        model.opt.cone = int(kind)
+        model.opt.impratio = float(ratio)
     return edit
 
 
@@ -175,7 +208,13 @@ def main() -> None:
                     help='also walk with these torsional frictions of the pads (m)')
     ap.add_argument('--stiffer', type=float, nargs='*', default=[],
                     help='also walk with the contacts this many times stiffer')
+    ap.add_argument('--cones', nargs='*', default=[], metavar='CONE:IMPRATIO',
+                    help="also walk with MuJoCo's friction cone and impratio set to each, "
+                         'e.g. pyramidal:1 elliptic:1 elliptic:10')
     args = ap.parse_args()
+    for spec in args.cones:
+        if spec.count(':') != 1 or spec.split(':')[0] not in ('elliptic', 'pyramidal'):
+            ap.error(f'--cones takes CONE:IMPRATIO (elliptic or pyramidal), got {spec!r}')
     syn, res, ts, fs, hs, zid = walk(args.synergy, args.seconds)
     t, F = res['t'], res['forces']
     h = syn.period / 2
@@ -193,6 +232,7 @@ def main() -> None:
                 if args.torsional else '')
              + (' --stiffer ' + ' '.join(f'{v:g}' for v in args.stiffer)
                 if args.stiffer else '')
+             + (' --cones ' + ' '.join(args.cones) if args.cones else '')
              + f'` on `{args.synergy}` '
              '(the reference loop, lock-step, 500 Hz, the transducer path; the pads read after '
              'every physics step of 1 ms).', '',
@@ -269,21 +309,27 @@ def main() -> None:
         since = 1e3 * (t[k] - h * np.floor(t[k] / h))
         lines.append(f'| {t[k]:.3f} | {since:.0f} | {names[p]} | {fs[i - 1, p]:.0f}, '
                      f'{fs[i + 1, p]:.0f} | {1e6 * hs[i, p]:+.2f} |')
-    if args.torsional or args.stiffer:
-        shipped = BipedModel().params.torsional_friction
-        variants = [(f'torsional friction {v:g} m' + (' (shipped)' if v == shipped else ''),
-                     _torsional(v)) for v in args.torsional]
+    if args.torsional or args.stiffer or args.cones:
+        shipped = BipedModel().params
+        variants = [(f'{spec.replace(":", ", impratio ")}'
+                     + (' (shipped)' if spec == f'{shipped.cone}:{shipped.impratio:g}' else ''),
+                     _cone(spec)) for spec in args.cones]
+        variants += [(f'torsional friction {v:g} m'
+                      + (' (shipped)' if v == shipped.torsional_friction else ''),
+                      _torsional(v)) for v in args.torsional]
         variants += [(f'contacts {k:g} times stiffer', _stiffer(k)) for k in args.stiffer]
         lines += ['', '## The contact of the pads', '',
                   f'The same walk ({args.seconds:g} s, the transducer path) with the pads\' '
                   'torsional friction (config/biped.yaml `contact.torsional_friction`: the '
                   'largest moment about the normal over the normal force) set to each value, '
                   'or with the contacts stiffer (solref\'s time constant divided; the shipped '
-                  'torsional friction): the centre of pressure against the law by measured '
-                  'contact after 2 s (control_loop.summarize), its median error in foot flat '
-                  '(the tenths 0.3-0.7 of the half step), the share of measured single support '
-                  'in which the transducer method is valid, the ticks without ground force, the '
-                  'heading at the end.', '']
+                  'torsional friction), or with MuJoCo\'s friction cone and impratio '
+                  '(`contact.cone`, `contact.impratio`): the centre of pressure against the '
+                  'law by measured contact after 2 s (control_loop.summarize), its median '
+                  'error in foot flat (the tenths 0.3-0.7 of the half step), the share of '
+                  'measured single support in which the transducer method is valid, the ticks '
+                  'without ground force, the heading at the end, how fast the loaded pads '
+                  'slip.', '']
         lines += contact_sweep(args.synergy, args.seconds, variants)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text('\n'.join(lines) + '\n')

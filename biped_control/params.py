@@ -119,6 +119,18 @@ def get(d: Mapping, key: str, path: str, kind: str = 'float', *, lo: float | Non
     return v
 
 
+#: MuJoCo's friction cones (``option/cone``), the first the default of config/biped.yaml
+FRICTION_CONES = ('elliptic', 'pyramidal')
+
+
+def _choice(d: Mapping, key: str, path: str, choices: tuple) -> str:
+    """Fetch a string ``d[key]`` that must be one of ``choices``."""
+    v = get(d, key, path, 'str')
+    if v not in choices:
+        raise ConfigError(f'{path}.{key}: must be one of {", ".join(choices)}, got {v!r}')
+    return v
+
+
 def get_vec(d: Mapping, key: str, path: str, n: int, *, lo: float | None = None,
             hi: float | None = None) -> np.ndarray:
     """Fetch a list of ``n`` finite numbers."""
@@ -178,6 +190,8 @@ class BipedParams:
     joint_ranges: dict     #: name -> (lo, hi) radians
     friction: float
     torsional_friction: float
+    cone: str              #: MuJoCo friction cone, 'elliptic' or 'pyramidal'
+    impratio: float        #: frictional-to-normal constraint impedance (elliptic cones)
     solref: tuple
     solimp: tuple
     timestep: float
@@ -270,6 +284,8 @@ def parse_params(data: Mapping, source: str = '<dict>') -> BipedParams:
         elbow_flexion=elbow, transducers=td, joint_ranges=ranges,
         friction=get(con, 'friction', 'contact', lo=0.0, lo_open=True),
         torsional_friction=get(con, 'torsional_friction', 'contact', lo=0.0, hi=0.05),
+        cone=_choice(con, 'cone', 'contact', FRICTION_CONES),
+        impratio=get(con, 'impratio', 'contact', lo=1.0, hi=100.0),
         solref=tuple(get_vec(con, 'solref', 'contact', 2)),
         solimp=tuple(get_vec(con, 'solimp', 'contact', 3)),
         timestep=get(sim, 'timestep', 'simulation', lo=1e-5, hi=0.02),

@@ -243,24 +243,27 @@ def test_late_commands_held_to_first_order_keep_the_walk(syn):
         cl.run(syn, 0.01, late_share=0.1, rate_loop='servo')
 
 
-def test_a_stiffer_stance_ankle_holds_its_program_closer(syn):
-    """stance_gain 3: the stance ankle's error in measured single support shrinks.
+def test_a_stiffer_stance_ankle_acts_on_the_loaded_ankle(syn):
+    """stance_gain 3 raises the feedback gain of an ankle in proportion to its foot's load.
 
-    With the drive's kp the stance ankle sits about 0.3-0.45 deg off its program through
-    single support (docs/bench/stance_gain.md); at three times the gain on a loaded foot the
-    mean error is under half of it, and stance_gain 1 is the default run bit for bit.
+    At the first tick whose torques differ from the run at the default gain (just after the
+    left heel strike: the right foot, on its toe line, carries almost all the weight) the right
+    ankle's differs a hundred times more than any other (those only through the motion within
+    the tick, whose rate the drives feed back at every physics step); stance_gain 1 is the
+    default run bit for bit.  (With the elliptic friction cone the stance ankle already sits
+    within about 0.1 deg of its program, and 3 times the gain no longer brings it closer:
+    docs/bench/stance_gain.md.)
     """
-    def stance_error(res):
-        single = cl.measured_support(res['forces'])['single'] & (res['t'] > 1.0)
-        j = 3 * res['anchor'][single]                    # the anchor's ankle (COORDS)
-        return np.mean(np.abs(res['q_ref'][single, j] - res['q'][single, j]))
-
-    soft = cl.run(syn, 3.0, compensation='transducer')
-    stiff = cl.run(syn, 3.0, compensation='transducer', stance_gain=3.0)
-    assert not soft['fallen'] and not stiff['fallen']
-    assert stance_error(stiff) < 0.5 * stance_error(soft)
+    soft = cl.run(syn, 0.2, compensation='transducer')
+    stiff = cl.run(syn, 0.2, compensation='transducer', stance_gain=3.0)
+    forces = soft['forces'][0]
+    assert forces[3:].sum() > 0.9 * forces.sum()                 # the right foot carries it
+    diff = np.abs(stiff['torques'] - soft['torques'])
+    k = int(np.argmax(np.any(diff > 0.0, axis=1)))          # the first tick that differs
+    d = diff[k]
+    assert 0 < k < 10 and d[3] > 100.0 * np.delete(d, 3).max(), (k, d)   # the right ankle's
     assert np.array_equal(soft['torques'],
-                          cl.run(syn, 3.0, compensation='transducer', stance_gain=1.0)['torques'])
+                          cl.run(syn, 0.2, compensation='transducer', stance_gain=1.0)['torques'])
     with pytest.raises(ValueError, match='stance_gain'):
         cl.run(syn, 0.01, stance_gain=0.0)
 
@@ -340,16 +343,22 @@ def test_the_rate_loop_at_the_drive_is_what_carries_a_delay(syn):
 
 
 def test_the_load_estimate_carries_a_lighter_plant(syn):
-    """Plant masses 10 % below the model's: the load estimate keeps the biped walking.
+    """Plant masses 10 % below the model's: the load estimate keeps the feet on the ground.
 
-    K_j of the model's loads topples it within 10 s; with the load estimate (the transducers'
-    total over the vertical force the synergy plans at the same phase, 0.3 s) it walks, and
-    the estimate settles at the plant's scale.
+    With K_j of the model's loads the biped walks 10 s, but with ticks without ground force
+    and the tracking several times worse; with the load estimate (the transducers' total over
+    the vertical force the synergy plans at the same phase, 0.3 s) no tick loses the ground,
+    the tracking is that of the nominal plant's walk within a half, and the estimate settles at
+    the plant's scale.
     """
-    off = cl.run(syn, 10.0, plant_mass_scale=0.9)
-    on = cl.run(syn, 10.0, plant_mass_scale=0.9, load_estimate=0.3)
-    assert off['fallen'] and not on['fallen']
-    assert abs(np.median(on['load_scale'][-1000:]) - 0.9) < 0.02
+    off = cl.summarize(cl.run(syn, 10.0, plant_mass_scale=0.9), settle=2.0)
+    res = cl.run(syn, 10.0, plant_mass_scale=0.9, load_estimate=0.3)
+    on = cl.summarize(res, settle=2.0)
+    nominal = cl.summarize(cl.run(syn, 10.0), settle=2.0)
+    assert off['no_force_ticks'] > 0 and off['rms_all_deg'] > 4.0 * on['rms_all_deg'], off
+    assert not res['fallen'] and on['no_force_ticks'] == 0, on
+    assert on['rms_all_deg'] < 1.5 * nominal['rms_all_deg'], (on, nominal)
+    assert abs(np.median(res['load_scale'][-1000:]) - 0.9) < 0.02
 
 
 def test_the_planned_vertical_force_is_the_plants_own_on_the_program(syn, bm):

@@ -47,11 +47,22 @@ def test_the_whole_fig18_at_200_hz_with_5_ms_of_delay(level_file, tmp_path):
 
 
 def test_a_lighter_plant_walks_with_the_load_estimate(level_file, tmp_path):
-    """plant_mass_scale 0.9: K_j of the model's loads topples it; the load estimate carries it.
+    """plant_mass_scale 0.9: the model's loads lift the feet off the ground; the estimate not.
 
-    (60 s of each, ±5 and ±10 %: docs/bench/closed_loop.md, the reference loop.)
+    K_j of the model's loads, then of the load estimate, 5 s each, recorded: without the
+    estimate some ticks have no ground force and the centre of pressure misses the ZMP law by
+    centimetres (p95), with it none and the CoP stays within the must-hold's 3 cm (60 s of
+    each, ±5 and ±10 %: docs/bench/closed_loop.md, the reference loop).
     """
-    cfg = dict(duration=5.0, plant_mass_scale=0.9, bag=False)
-    off = run_composed(_cfg(level_file, tmp_path, **cfg), log=lambda *a: None)
-    on = run_composed(_cfg(level_file, tmp_path, load_estimate=0.3, **cfg), log=lambda *a: None)
-    assert off['fallen'] and not on['fallen'] and on['rejected_messages'] == 0
+    from biped_control.plant.model import BipedModel
+    from biped_control.run.recording import zmp_tracking
+    cfg = dict(duration=5.0, plant_mass_scale=0.9)
+    base, bm = Synergy.load(level_file), BipedModel()
+    z = {}
+    for name, extra in (('off', {}), ('on', {'load_estimate': 0.3})):
+        res = run_composed(_cfg(level_file, tmp_path / name, **cfg, **extra),
+                           log=lambda *a: None, bag_path=tmp_path / name / 'bag')
+        assert not res['fallen'] and res['rejected_messages'] == 0
+        z[name] = zmp_tracking(read_run(tmp_path / name / 'bag'), base, bm)
+    assert z['off']['ticks_without_support'] > 0 and z['off']['p95'] > 0.05, z['off']
+    assert z['on']['ticks_without_support'] == 0 and z['on']['p95'] < 0.03, z['on']

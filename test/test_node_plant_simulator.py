@@ -103,12 +103,13 @@ def test_lockstep_advances_tick_by_tick(rclpy_context, synergy_file, spin_until)
     # the drives start at the nominal loads; with the valve demand held at those loads, each
     # drive's tachometer loop pulls its torque by -kd dq, through the pressure lag (tau_a
     # 30 ms) over the tick's two physics steps: the mean rate of the tick, to first order
+    # (within 10 %: the stance ankle's rate changes most within the tick, 9 % off the mean)
     np.testing.assert_allclose(probe.states[0].effort, loads)
     bank = drive_servo_params(syn)
     dq = 0.5 * (np.array(probe.states[0].velocity) + np.array(probe.states[1].velocity))
     lag = 1.0 - np.exp(-PERIOD_NS / 1e9 / bank.tau_a)
     np.testing.assert_allclose(probe.states[1].effort, loads - lag * bank.kd * dq,
-                               rtol=0.05, atol=3.0)   # the rates change within the tick
+                               rtol=0.1, atol=3.0)   # the rates change within the tick
     last = stamps[-1]
     assert spin_until(ex, lambda: any(_ns(c.clock) == last for c in probe.clocks))
     clocks = {_ns(c.clock) for c in probe.clocks}

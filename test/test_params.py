@@ -84,6 +84,8 @@ BAD_VALUES = [
     ('segments.foot.r_pct', [25.7, 24.5], 'segments.foot.r_pct', 'must have 3 entries'),
     ('segments.foot.r_pct', [25.7, 'x', 12.4], 'segments.foot.r_pct[1]', 'must be a number'),
     ('contact.solimp', 0.9, 'contact.solimp', 'must be a list'),
+    ('contact.cone', 'conic', 'contact.cone', 'must be one of elliptic, pyramidal'),
+    ('contact.impratio', 0.5, 'contact.impratio', 'must be >= 1.0'),
     ('joints.knee.range', [120.0, 0.0], 'joints.knee.range', 'lower bound must be below'),
     ('simulation.timestep', float('nan'), 'simulation.timestep', 'must be finite'),
     ('geometry', [1, 2], 'geometry', 'must be a mapping'),

@@ -168,7 +168,8 @@ def build_mjcf(p: BipedParams) -> str:
                       for sd in SIDES for nm in TRANSDUCERS)
     return f"""<mujoco model="biped_vukobratovic_stepanenko_1972">
   <compiler angle="degree" autolimits="true"/>
-  <option timestep="{p.timestep:.9g}" gravity="0 0 {-p.gravity:.9g}" integrator="implicitfast"/>
+  <option timestep="{p.timestep:.9g}" gravity="0 0 {-p.gravity:.9g}" integrator="implicitfast"
+          cone="{p.cone}" impratio="{p.impratio:.9g}"/>
   <default>
     <joint damping="0" armature="0" limited="true"/>
     <default class="roll"><joint range="{fr}"/></default>
