@@ -76,11 +76,12 @@ contact:
   cone: elliptic            # MuJoCo's friction cone (elliptic or pyramidal), with
   impratio: 10.0            # the friction constraints 10 times harder than the normal one.
                             # MuJoCo's constraints are soft: with the pyramidal cone and
-                            # impratio 1 a loaded pad crept along the ground at 4 mm/s (median;
-                            # p95 41 mm/s), which no rubber pad does, and the centre of pressure
-                            # missed the ZMP law by 1.2 cm (median; p95 3.8 cm). Elliptic with
-                            # impratio 10 (MuJoCo's advice against slip): 0.5 mm/s, 0.3 / 1.0 cm
-                            # (docs/benchmarks.md, "The pads crept"; bench/bench_contact.py)
+                            # impratio 1 a loaded pad crept along the ground at 4 mm/s (median),
+                            # which no rubber pad does, and the centre of pressure missed the ZMP
+                            # law by 1.2 cm (median; p95 3.8 cm). An impratio above 1 has "the
+                            # general effect of preventing slip" (MuJoCo's XML reference, option):
+                            # elliptic with 10, 0.5 mm/s and 0.3 / 1.0 cm (docs/benchmarks.md,
+                            # "The pads crept"; bench/bench_contact.py --cones)
   solref: [0.005, 1.0]
   solimp: [0.95, 0.99, 0.001]
 

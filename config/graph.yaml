@@ -58,5 +58,5 @@ graph:
                             # min_samples, return_steps, hold_steps, lead, c0, c1, angles:
                             # the node's parameters); every gait follower then holds the
                             # library's synergies. Measured: it saves backward pushes of
-                            # 55-60 N at 1.6 s that the compensation alone does not, not
-                            # forward ones (docs/bench/replanner.md)
+                            # 55-70 N at 1.6 s that the compensation alone does not
+                            # (docs/bench/replanner.md)

@@ -288,17 +288,16 @@ def test_the_level_gait_walks_a_minute_with_the_whole_fig18(syn):
     """Lock-step, feedforward, the transducer path, 5 ms of sensor delay: 60 s upright.
 
     (The shipped configuration, config/graph.yaml, with the delay of the issue's must-hold.)
-    Measured contact: at most 5 of the 30000 ticks without ground force (the measured run
-    has none); the centre of pressure within 2.5 cm of the ZMP law (median) in single
-    support; the transducer path acts; the heading stays within 5 deg.  The transducer
-    method is valid in more than half of single support (54 % measured; 45 % when the pads'
-    torsional friction was 0.005 m and the stance foot turned on one pad, docs/benchmarks.md,
-    "Which pad unloads").
+    Measured contact: no tick without ground force; the centre of pressure against the ZMP
+    law in single support within the must-hold's figures, 1 cm (median) and 3 cm (p95)
+    (measured: 0.79 and 1.99 cm; 0.30 and 1.00 cm without the delay, docs/bench/
+    closed_loop.md); the transducer path acts; the heading stays within 5 deg.  The
+    transducer method is valid in more than half of single support (59 % measured).
     """
     s = cl.summarize(cl.run(syn, 60.0, compensation='transducer', sensor_delay=0.005))
     assert not s['fallen'] and s['walked_s'] == 60.0
-    assert s['no_force_ticks'] <= 5
-    assert s['cop_err_median_m'] < 0.025, s
+    assert s['no_force_ticks'] == 0, s
+    assert s['cop_err_median_m'] < 0.01 and s['cop_err_p95_m'] < 0.03, s
     assert s['transducer_valid_frac'] > 0.5, s
     assert s['path_share']['transducer'] > 0.05
     assert abs(s['heading_deg']) < 5.0 and s['distance_m'] > 40.0
@@ -311,7 +310,7 @@ def test_the_gyro_path_carries_a_delay_and_a_push_feedforward_alone_does_not(syn
     unloads) walks 10 s with 5 ms of sensor delay (with the joint-space gyro path it fell
     within a second); a 30 N forward trunk push (0.1 s) a quarter into the step fells the
     biped with feedforward alone and not with the gyro path (docs/bench/closed_loop.md: the
-    largest survived there are 12.5 and 43.75 N).
+    largest survived there are 12.5 and 31.25 N).
     """
     s = cl.summarize(cl.run(syn, 10.0, compensation='auto', sensor_delay=0.005))
     assert not s['fallen'] and s['walked_s'] == 10.0, s
