@@ -98,7 +98,7 @@ LONGEST_FIRST = (
     'test_synthesize_cli.py',           # 35 s
     'test_graph_processes.py',          # 43 s (and more than one core: its node processes)
     'test_control_loop.py',             # 33 s (the 60 s walk)
-    'test_graph_replanner.py',          # 35 s (4 quick syntheses, walks of 7 and 15 s)
+    'test_graph_replanner.py',          # 30 s (3 quick syntheses, walks of 7 and 15 s)
     'test_graph.py',                    # 28 s
     'test_node_stability_monitor.py',   # 12 s
     'test_biometric.py',                # 10 s
