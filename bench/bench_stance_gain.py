@@ -122,7 +122,8 @@ def com_profile(synergy: str, gain: float, seconds: float = 8.0,
     """Return the plant's centre of mass against the program's per tenth of the half step.
 
     Rows (phase, position error mm, velocity error mm/s) along the anchor foot (x in its
-    frame), from 3 s to the end of a lock-step walk with the transducer path.  Plant.step is
+    frame), from 3 s to the end of a lock-step walk with the transducer path (or to half a
+    second before its fall).  Plant.step is
     wrapped to read the plant's CoM (mj_subtreeVel) before each tick's step; the program's
     is the synergy placed by ZmpDynamics.place on its anchor, as the synthesis placed it.
     """
@@ -146,7 +147,9 @@ def com_profile(synergy: str, gain: float, seconds: float = 8.0,
     fg = FunctionGenerators(syn)
     half = 0.5 * syn.period
     rows = []
-    for k, t in enumerate(res['t']):
+    # a walk that falls ends on a tick without a step; leave its last half second out
+    end = len(seen) if not res['fallen'] else int((res['t_fall'] - 0.5) / res['control_dt'])
+    for k, t in enumerate(res['t'][:end]):
         if t < 3.0:
             continue
         i = fg.sample(t)
@@ -247,7 +250,8 @@ def main(argv=None) -> int:
               for p, e, tq, pl, dx in prof]
         L.append('')
     L += ['## The centre of mass against the program', '',
-          'Transducer path, lock-step, 3-8 s: the plant\'s centre of mass minus the program\'s, '
+          'Transducer path, lock-step, 3-8 s (or to 0.5 s before a fall): the plant\'s centre '
+          'of mass minus the program\'s, '
           'along the anchor foot, per tenth of the half step (blocks of the time since the '
           'programmed anchor switch; the first two hold the late landing, where the foot '
           'called anchor is still in the air).', '',

@@ -251,8 +251,8 @@ def test_a_stiffer_stance_ankle_acts_on_the_loaded_ankle(syn):
     ankle's differs a hundred times more than any other (those only through the motion within
     the tick, whose rate the drives feed back at every physics step); stance_gain 1 is the
     default run bit for bit.  (With the elliptic friction cone the stance ankle already sits
-    within about 0.1 deg of its program, and 3 times the gain no longer brings it closer:
-    docs/bench/stance_gain.md.)
+    within 0.2 deg of its program, and 2 or 3 times the gain makes the lock-step walk fall at
+    about 7 s: docs/bench/stance_gain.md.)
     """
     soft = cl.run(syn, 0.2, compensation='transducer')
     stiff = cl.run(syn, 0.2, compensation='transducer', stance_gain=3.0)
