@@ -57,6 +57,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from biped_control.blocks.transducer import (LOAD_THRESHOLD, measured_support,  # noqa: E402
                                              planned_pad_forces)
 from biped_control.blocks.program import LoadProgram  # noqa: E402
+from biped_control.params import FRICTION_CONES  # noqa: E402
 from biped_control.plant import simulation  # noqa: E402
 from biped_control.plant.model import BipedModel, COORDS, SIDES, TRANSDUCERS  # noqa: E402
 from biped_control.run import control_loop as cl  # noqa: E402
@@ -213,8 +214,9 @@ def main() -> None:
                          'e.g. pyramidal:1 elliptic:1 elliptic:10')
     args = ap.parse_args()
     for spec in args.cones:
-        if spec.count(':') != 1 or spec.split(':')[0] not in ('elliptic', 'pyramidal'):
-            ap.error(f'--cones takes CONE:IMPRATIO (elliptic or pyramidal), got {spec!r}')
+        if spec.count(':') != 1 or spec.split(':')[0] not in FRICTION_CONES:
+            ap.error(f'--cones takes CONE:IMPRATIO (CONE: {" or ".join(FRICTION_CONES)}), '
+                     f'got {spec!r}')
     syn, res, ts, fs, hs, zid = walk(args.synergy, args.seconds)
     t, F = res['t'], res['forces']
     h = syn.period / 2
